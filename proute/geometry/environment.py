@@ -1,0 +1,400 @@
+"""The environment P and everything derived from it once (SPEC.md sections 0-2).
+
+:class:`Environment` validates the polygon, then lazily computes and caches the derived
+data every later stage needs: reflex vertices, cuts with their pockets, essential cuts,
+star regions, and (through the sibling modules) visibility, shadows and geodesics.
+
+Boundary positions
+------------------
+A point on the boundary is located by its *arc position* ``s`` in ``[0, perimeter)``:
+the CCW arc length from vertex 0. A pocket (SPEC.md section 1) is the chord plus one
+boundary chain; we store the chain as the CCW interval ``[start, end]`` of arc positions
+(it may wrap through 0), so pocket inclusion is interval inclusion.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+
+from proute.geometry import predicates
+from proute.geometry.polygon import normalize_polygon
+
+if TYPE_CHECKING:
+    from proute.geometry.geodesic import GeodesicIndex
+
+__all__ = ["Cut", "Environment", "Pocket"]
+
+FloatArray = NDArray[np.float64]
+CutKind = Literal["forward", "backward"]
+
+
+@dataclass(frozen=True, eq=False)
+class Pocket:
+    """One side of a chord: the chord [chord[0], chord[1]] plus a boundary chain.
+
+    Attributes
+    ----------
+    start, end
+        The chain as a CCW interval of arc positions (SPEC.md section 1).
+    chord
+        (2, 2) array: the chord's endpoints (for a cut: reflex vertex, hit point).
+    ring
+        (m, 2) CCW ring of the region: the chain's points from ``start`` to ``end``.
+    """
+
+    start: float
+    end: float
+    chord: FloatArray
+    ring: FloatArray = field(repr=False)
+
+
+@dataclass(frozen=True, eq=False)
+class Cut:
+    """A cut C+(v) or C-(v) of a reflex vertex (SPEC.md section 1).
+
+    Attributes
+    ----------
+    index
+        Position in :attr:`Environment.cuts`.
+    vertex
+        Index of the reflex vertex v.
+    kind
+        ``"forward"`` (extends edge (u, v)) or ``"backward"`` (extends edge (w, v)).
+    segment
+        (2, 2) array ``[v, h]``.
+    hit
+        Boundary location of h as ``edge_index + parameter``.
+    pocket
+        The side of the chord that holds the extended edge.
+    """
+
+    index: int
+    vertex: int
+    kind: CutKind
+    segment: FloatArray
+    hit: float
+    pocket: Pocket
+
+    @property
+    def length(self) -> float:
+        """Euclidean length of the cut."""
+        return float(np.hypot(*(self.segment[1] - self.segment[0])))
+
+
+class Environment:
+    """A validated simple polygon with cached derived data.
+
+    Parameters
+    ----------
+    vertices
+        The outer ring as ``[x, y]`` pairs (CW or CCW, closing vertex optional) or a
+        GeoJSON Polygon mapping. See :func:`proute.geometry.polygon.normalize_polygon`.
+
+    Raises
+    ------
+    InvalidPolygon
+        When the input is not a simple polygon; the message names the defect.
+
+    Notes
+    -----
+    Tolerance: ``eps = 1e-9 * diam(P)`` (SPEC.md section 0). Instances are immutable;
+    derived data is computed on first use and cached.
+    """
+
+    def __init__(self, vertices: Any) -> None:
+        self.vertices: FloatArray = normalize_polygon(vertices)
+        self.n: int = len(self.vertices)
+        self.starts: FloatArray = self.vertices
+        ends = np.roll(self.vertices, -1, axis=0)
+        ends.setflags(write=False)
+        self.ends: FloatArray = ends
+        lo, hi = self.vertices.min(axis=0), self.vertices.max(axis=0)
+        self.bounds: tuple[float, float, float, float] = (
+            float(lo[0]),
+            float(lo[1]),
+            float(hi[0]),
+            float(hi[1]),
+        )
+        self.diam: float = float(np.hypot(*(hi - lo)))
+        self.eps: float = 1e-9 * self.diam
+        self.edge_lengths: FloatArray = np.hypot(*(self.ends - self.starts).T)
+        self.cumulative: FloatArray = np.concatenate(([0.0], np.cumsum(self.edge_lengths)))
+        self.perimeter: float = float(self.cumulative[-1])
+
+    def __repr__(self) -> str:
+        return f"Environment(n={self.n}, reflex={len(self.reflex_vertices)})"
+
+    # ------------------------------------------------------------------ predicates
+    @cached_property
+    def shape(self) -> shapely.Polygon:
+        """The polygon as a prepared shapely geometry (for oracles and clipping)."""
+        poly = shapely.Polygon(self.vertices)
+        shapely.prepare(poly)
+        return poly
+
+    def contains_points(self, points: Any) -> NDArray[np.bool_]:
+        """Closed, tolerant point-in-P for an (m, 2) array."""
+        return predicates.points_in_polygon(
+            np.asarray(points, dtype=float), self.starts, self.ends, self.eps
+        )
+
+    def contains_point(self, point: Any) -> bool:
+        """Closed, tolerant point-in-P."""
+        return bool(self.contains_points(np.asarray(point, dtype=float)[None, :])[0])
+
+    def segment_in_polygon(self, a: Any, b: Any) -> bool:
+        """Whether the closed segment [a, b] lies in P: the LOS predicate (SPEC.md 0)."""
+        return predicates.segment_in_polygon(
+            np.asarray(a, dtype=float), np.asarray(b, dtype=float), self.starts, self.ends, self.eps
+        )
+
+    def sees(self, a: Any, b: Any) -> bool:
+        """Line of sight between two points of P (alias of :meth:`segment_in_polygon`)."""
+        return self.segment_in_polygon(a, b)
+
+    def ray_exit(self, origin: Any, direction: Any) -> tuple[FloatArray, float] | None:
+        """First exit point of a ray from a point of P, see :func:`predicates.ray_exit`."""
+        return predicates.ray_exit(
+            np.asarray(origin, dtype=float),
+            np.asarray(direction, dtype=float),
+            self.starts,
+            self.ends,
+            self.eps,
+            self.diam,
+        )
+
+    # ------------------------------------------------------------ boundary positions
+    def arc_position(self, where: float) -> float:
+        """Arc position of the boundary location ``edge_index + parameter``."""
+        k = int(np.floor(where)) % self.n
+        frac = where - np.floor(where)
+        return float(self.cumulative[k] + frac * self.edge_lengths[k])
+
+    def arc_position_of_point(self, point: Any) -> float:
+        """Arc position of the boundary point nearest to ``point``."""
+        p = np.asarray(point, dtype=float)
+        d = predicates.point_segment_distance(p[None, :], self.starts, self.ends)[0]
+        k = int(np.argmin(d))
+        e = self.ends[k] - self.starts[k]
+        t = float(np.clip((p - self.starts[k]) @ e / (e @ e), 0.0, 1.0))
+        return float(self.cumulative[k] + t * self.edge_lengths[k]) % self.perimeter
+
+    def point_at(self, s: float) -> FloatArray:
+        """The boundary point at arc position ``s`` (taken modulo the perimeter)."""
+        s = s % self.perimeter
+        k = int(np.searchsorted(self.cumulative, s, side="right") - 1)
+        k = min(max(k, 0), self.n - 1)
+        frac = (s - self.cumulative[k]) / self.edge_lengths[k]
+        return self.starts[k] + frac * (self.ends[k] - self.starts[k])
+
+    def chain_length(self, start: float, end: float) -> float:
+        """Length of the CCW chain from ``start`` to ``end``."""
+        return float((end - start) % self.perimeter)
+
+    def chain_ring(self, start: float, end: float) -> FloatArray:
+        """Points of the CCW boundary chain from ``start`` to ``end``, endpoints included.
+
+        Closing the ring (end back to start) adds the chord: the result is the ring of
+        the region bounded by the chain and the chord.
+        """
+        length = self.chain_length(start, end)
+        offsets = (self.cumulative[:-1] - start) % self.perimeter
+        inner = np.nonzero((offsets > self.eps) & (offsets < length - self.eps))[0]
+        inner = inner[np.argsort(offsets[inner])]
+        return np.vstack(
+            [self.point_at(start)[None, :], self.vertices[inner], self.point_at(end)[None, :]]
+        )
+
+    def chain_contains(self, outer: Pocket, inner: Pocket) -> bool:
+        """Whether ``inner``'s chain lies within ``outer``'s chain (pocket inclusion)."""
+        return bool(
+            _chain_inclusion(
+                np.array([outer.start]),
+                np.array([outer.end]),
+                np.array([inner.start]),
+                np.array([inner.end]),
+                self.perimeter,
+                self.eps,
+            )[0, 0]
+        )
+
+    def make_pocket(self, start: float, end: float, chord: Any) -> Pocket:
+        """A :class:`Pocket` for the CCW chain ``[start, end]`` closed by ``chord``."""
+        chord_arr = np.asarray(chord, dtype=float).reshape(2, 2)
+        return Pocket(
+            start=float(start % self.perimeter),
+            end=float(end % self.perimeter),
+            chord=chord_arr,
+            ring=self.chain_ring(start, end),
+        )
+
+    # ------------------------------------------------- reflex vertices and cuts (§1)
+    @cached_property
+    def reflex_vertices(self) -> tuple[int, ...]:
+        """Indices of reflex vertices (interior angle > pi beyond tolerance), SPEC.md 1."""
+        prev = np.roll(self.vertices, 1, axis=0)
+        nxt = self.ends
+        a = self.vertices - prev
+        b = nxt - self.vertices
+        turn = predicates.cross2(a, b) / (np.hypot(*a.T) * np.hypot(*b.T))
+        # a sine threshold, scale-free; collinear vertices (angle pi) are not reflex
+        return tuple(int(k) for k in np.nonzero(turn < -1e-9)[0])
+
+    @cached_property
+    def cuts(self) -> tuple[Cut, ...]:
+        """Every cut C+(v), C-(v) of every reflex vertex, in (vertex, kind) order."""
+        out: list[Cut] = []
+        for k in self.reflex_vertices:
+            v = self.vertices[k]
+            u = self.vertices[k - 1]
+            w = self.vertices[(k + 1) % self.n]
+            for kind, direction in (("forward", v - u), ("backward", v - w)):
+                hit = self.ray_exit(v, direction)
+                if hit is None:  # a reflex vertex always has interior ahead of both edges
+                    raise RuntimeError(f"cut ray of reflex vertex {k} ({kind}) leaves P at once")
+                point, where = hit
+                s_v = float(self.cumulative[k])
+                s_h = self.arc_position(where)
+                if kind == "forward":  # pocket holds u: chain from h CCW to v
+                    pocket = self.make_pocket(s_h, s_v, [v, point])
+                else:  # pocket holds w: chain from v CCW to h
+                    pocket = self.make_pocket(s_v, s_h, [v, point])
+                out.append(
+                    Cut(
+                        index=len(out),
+                        vertex=k,
+                        kind=kind,  # type: ignore[arg-type]
+                        segment=np.vstack([v, point]),
+                        hit=where,
+                        pocket=pocket,
+                    )
+                )
+        return tuple(out)
+
+    @cached_property
+    def essential_cuts(self) -> tuple[Cut, ...]:
+        """Cuts whose pocket contains no other cut's pocket (SPEC.md section 1).
+
+        Identical pockets keep one cut, the lowest (vertex, kind) index.
+        """
+        cuts = self.cuts
+        if not cuts:
+            return ()
+        starts = np.array([c.pocket.start for c in cuts])
+        ends = np.array([c.pocket.end for c in cuts])
+        inc = _chain_inclusion(starts, ends, starts, ends, self.perimeter, self.eps)
+        # inc[i, j]: pocket j inside pocket i
+        equal = inc & inc.T
+        strict = inc & ~equal
+        idx = np.arange(len(cuts))
+        lower_twin = equal & (idx[None, :] < idx[:, None])  # an equal pocket with lower index
+        np.fill_diagonal(strict, False)
+        dominated = strict.any(axis=1) | lower_twin.any(axis=1)
+        return tuple(c for c, d in zip(cuts, dominated, strict=True) if not d)
+
+    def cuts_of(self, k: int) -> tuple[Cut, ...]:
+        """The cuts (forward, backward) of reflex vertex ``k``."""
+        return tuple(c for c in self.cuts if c.vertex == k)
+
+    # ------------------------------------------------------------- star region (§2)
+    def wedge_directions(self, k: int) -> tuple[FloatArray, FloatArray]:
+        """Unit directions of C+(v_k) and C-(v_k): the rays bounding R(v_k)'s wedge."""
+        v = self.vertices[k]
+        d_plus = v - self.vertices[k - 1]
+        d_minus = v - self.vertices[(k + 1) % self.n]
+        return d_plus / np.hypot(*d_plus), d_minus / np.hypot(*d_minus)
+
+    def in_wedge(self, k: int, points: Any) -> NDArray[np.bool_]:
+        """Whether points lie in the closed wedge of R(v_k) (cone of C+ and C- at v_k)."""
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        d_plus, d_minus = self.wedge_directions(k)
+        rel = pts - self.vertices[k]
+        # the wedge is convex (angle < pi); as the polygon is CCW, C- lies clockwise... so
+        # orient the two half-planes by the cone's bisector.
+        mid = d_plus + d_minus
+        s1 = predicates.cross2(d_plus[None, :], rel)
+        s2 = predicates.cross2(d_minus[None, :], rel)
+        sign1 = np.sign(predicates.cross2(d_plus, mid))
+        sign2 = np.sign(predicates.cross2(d_minus, mid))
+        tol = self.eps * np.maximum(1.0, np.hypot(*rel.T) / self.diam)
+        return (s1 * sign1 >= -tol) & (s2 * sign2 >= -tol)
+
+    def star_region(self, k: int) -> FloatArray:
+        """R(v_k): the part of Vis(v_k) in the closed wedge of C+ and C- (SPEC.md 2).
+
+        Returns
+        -------
+        (m, 2) CCW ring (not closed).
+        """
+        return self._star_regions[k]
+
+    @cached_property
+    def _star_regions(self) -> dict[int, FloatArray]:
+        from proute.geometry.visibility import star_region_ring
+
+        return {k: star_region_ring(self, k) for k in self.reflex_vertices}
+
+    def star_region_shape(self, k: int) -> shapely.Polygon:
+        """R(v_k) as a prepared shapely polygon (for clipping and tests)."""
+        return self._star_shapes[k]
+
+    @cached_property
+    def _star_shapes(self) -> dict[int, shapely.Polygon]:
+        out = {}
+        for k in self.reflex_vertices:
+            poly = shapely.Polygon(self.star_region(k))
+            shapely.prepare(poly)
+            out[k] = poly
+        return out
+
+    # ------------------------------------------------------- visibility, shadows (§3-4)
+    def visibility_polygon(self, point: Any) -> FloatArray:
+        """Vis(x) as an (m, 2) CCW ring (SPEC.md section 3); x may lie on the boundary."""
+        from proute.geometry.visibility import visibility_polygon
+
+        return visibility_polygon(self, np.asarray(point, dtype=float))
+
+    def shadow(self, k: int, x: Any) -> FloatArray | None:
+        """A_{v_k}(x) as a ring, or None when empty (SPEC.md section 4)."""
+        from proute.geometry.shadows import shadow_pocket
+
+        pocket = shadow_pocket(self, k, np.asarray(x, dtype=float))
+        return None if pocket is None else pocket.ring
+
+    # ---------------------------------------------------------------- geodesics (§5)
+    @cached_property
+    def geodesic(self) -> GeodesicIndex:
+        """The reflex-vertex visibility graph and all-pairs shortest paths (SPEC.md 5)."""
+        from proute.geometry.geodesic import GeodesicIndex
+
+        return GeodesicIndex(self)
+
+    def geodesic_distance(self, a: Any, b: Any) -> float:
+        """Length of the shortest path from a to b inside P (SPEC.md section 5)."""
+        return self.geodesic.point_distance(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+
+
+def _chain_inclusion(
+    outer_start: FloatArray,
+    outer_end: FloatArray,
+    inner_start: FloatArray,
+    inner_end: FloatArray,
+    perimeter: float,
+    eps: float,
+) -> NDArray[np.bool_]:
+    """``out[i, j]``: chain j (inner) lies within chain i (outer), CCW intervals.
+
+    Positions are arc positions modulo ``perimeter``; ``eps`` is a length tolerance.
+    """
+    length = (outer_end - outer_start) % perimeter  # (i,)
+    off0 = (inner_start[None, :] - outer_start[:, None]) % perimeter
+    off1 = (inner_end[None, :] - outer_start[:, None]) % perimeter
+    off0 = np.where(off0 > perimeter - eps, off0 - perimeter, off0)
+    inner_len = ((inner_end - inner_start) % perimeter)[None, :]
+    return (off0 >= -eps) & (off0 + inner_len <= length[:, None] + eps) & (off1 >= -eps)
