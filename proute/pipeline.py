@@ -1,0 +1,290 @@
+"""plan(polygon, options) -> Plan, stage by stage (SPEC.md section 8).
+
+Order: rrt -> pruned -> (representatives completed) -> simplified. The refined stage is
+added by package ``optim`` (which imports this module, never the reverse).
+
+Every stage records its tree, vertex count, length, v' and seconds. The v' of the rrt
+stage is the v' of its pair paths between the pruned tree's representatives: pruning
+removes only branches that no pair path uses, so those paths (hence L_ij, R'_ij, D_ij)
+are the same in both trees, and we report the same value rather than recompute it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+
+from proute.errors import InvalidOption, PlannerExhausted
+from proute.geometry import Environment
+from proute.prune import prune
+from proute.representatives import assign_representatives
+from proute.route import Representative, Route
+from proute.rrt import RRTOptions, ValidityChecker, extend_to_regions, grow_rrt
+from proute.simplify import simplify
+from proute.speeds import SpeedReport, compute_speeds
+
+__all__ = ["Plan", "Stage", "plan"]
+
+FloatArray = NDArray[np.float64]
+VERSION = "0.1.0"
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One construction stage (SPEC.md section 8).
+
+    Attributes
+    ----------
+    name
+        ``"rrt"``, ``"pruned"``, ``"simplified"`` or ``"refined"``.
+    route
+        The stage's tree.
+    v_prime
+        v' of the stage's route (``math.inf`` when unbounded).
+    seconds
+        Wall-clock time of the stage.
+    """
+
+    name: str
+    route: Route
+    v_prime: float
+    seconds: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """The stage's entry in the plan document's ``stages`` list."""
+        return {
+            "name": self.name,
+            "vertices": self.route.n_vertices,
+            "length": self.route.length,
+            "v_prime": None if math.isinf(self.v_prime) else self.v_prime,
+            "seconds": self.seconds,
+        }
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """A planned p-route with everything the plan document reports (API.md).
+
+    Attributes
+    ----------
+    env
+        The environment.
+    route
+        The final route (last stage).
+    speeds
+        The speed bound of the final route (SPEC.md section 7).
+    stages
+        Every stage in order.
+    seed
+        The seed used (None when a Generator was passed in).
+    intruder_speed
+        v_I.
+    rrt_iterations
+        Samples drawn by Algorithm 1 (including any extension for representatives).
+    unserved
+        Reflex vertices the route sees whose R(v) it never met (v' unbounded then).
+    guard_start
+        Algorithm 3's start for ``intruder_start`` (set by the tracking module).
+    extras
+        Further report sections (``refinement``, ``game``, ``guard_start_reason``).
+    """
+
+    env: Environment
+    route: Route
+    speeds: SpeedReport
+    stages: tuple[Stage, ...]
+    seed: int | None
+    intruder_speed: float
+    rrt_iterations: int = 0
+    unserved: tuple[int, ...] = ()
+    guard_start: FloatArray | None = None
+    extras: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def v_prime(self) -> float:
+        """v' of the final route."""
+        return self.speeds.v_prime
+
+    def with_stage(self, stage: Stage, speeds: SpeedReport, **extras: Any) -> Plan:
+        """A copy with one more stage that becomes the final route."""
+        return replace(
+            self,
+            route=stage.route,
+            speeds=speeds,
+            stages=(*self.stages, stage),
+            extras={**self.extras, **extras},
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The plan document of API.md (without ``plan_id``, which the service adds)."""
+        env = self.env
+        doc: dict[str, Any] = {
+            "polygon": env.vertices.tolist(),
+            "reflex_vertices": list(env.reflex_vertices),
+            "essential_cuts": [
+                {
+                    "id": cid,
+                    "reflex_vertex": cut.vertex,
+                    "kind": cut.kind,
+                    "segment": cut.segment.tolist(),
+                    "vertex": self.route.coverage.get(cid),
+                }
+                for cid, cut in enumerate(env.essential_cuts)
+            ],
+            "route": self.route.to_dict(),
+            "speeds": self.speeds.to_dict(),
+            "stages": [s.to_dict() for s in self.stages],
+            "unserved_reflex_vertices": list(self.unserved),
+            "seed": self.seed,
+            "version": VERSION,
+        }
+        if "intruder_start" in self.extras:
+            doc["guard_start"] = None if self.guard_start is None else self.guard_start.tolist()
+            if self.guard_start is None:
+                doc["guard_start_reason"] = self.extras.get("guard_start_reason")
+        for key in ("refinement", "game"):
+            if key in self.extras:
+                target = doc["speeds"] if key == "game" else doc
+                target[key] = self.extras[key]
+        return doc
+
+
+def _convex_plan(env: Environment, seed: int | None, intruder_speed: float) -> Plan:
+    """SPEC.md section 1: a convex P has no cuts; the route is its centroid, v' = 0."""
+    c = shapely.Polygon(env.vertices).centroid
+    route = Route(np.array([[c.x, c.y]]), np.zeros((0, 2), dtype=np.int64))
+    speeds = compute_speeds(env, route, intruder_speed=intruder_speed)
+    stages = tuple(
+        Stage(name, route, speeds.v_prime, 0.0) for name in ("rrt", "pruned", "simplified")
+    )
+    return Plan(env, route, speeds, stages, seed, intruder_speed)
+
+
+def _resolve_seed(seed: int | np.random.Generator | None) -> tuple[np.random.Generator, int | None]:
+    if isinstance(seed, np.random.Generator):
+        return seed, None
+    if seed is None:
+        seed = int(np.random.SeedSequence().entropy % (2**31))  # recorded in the plan
+    if not (0 <= int(seed) < 2**63):
+        raise InvalidOption(f"seed must be a non-negative integer, got {seed}", field="seed")
+    return np.random.default_rng(int(seed)), int(seed)
+
+
+def plan(
+    polygon: Any,
+    *,
+    seed: int | np.random.Generator | None = None,
+    intruder_speed: float = 1.0,
+    rrt: RRTOptions | Mapping[str, Any] | None = None,
+) -> Plan:
+    """Plan a p-route: Algorithms 1, 2, representatives, Algorithm 5, speeds (SPEC.md 6-8).
+
+    Parameters
+    ----------
+    polygon
+        The environment: ``[x, y]`` pairs, a GeoJSON Polygon, or an :class:`Environment`.
+    seed
+        Seed or Generator; the same polygon and seed give the same plan.
+    intruder_speed
+        v_I > 0 (speeds scale with it).
+    rrt
+        :class:`RRTOptions` or a mapping of its fields.
+
+    Returns
+    -------
+    Plan
+
+    Raises
+    ------
+    InvalidPolygon, InvalidOption
+        Bad input.
+    PlannerExhausted
+        Algorithm 1 ran out of budget before touching every essential cut; ``details``
+        lists the unvisited cut ids and the iterations used.
+    """
+    env = polygon if isinstance(polygon, Environment) else Environment(polygon)
+    if not (math.isfinite(intruder_speed) and intruder_speed > 0):
+        raise InvalidOption(
+            f"intruder_speed must be a positive number, got {intruder_speed}",
+            field="intruder_speed",
+            value=intruder_speed,
+        )
+    options = rrt if isinstance(rrt, RRTOptions) else RRTOptions(**dict(rrt or {}))
+    rng, seed_used = _resolve_seed(seed)
+    if not env.essential_cuts:
+        return _convex_plan(env, seed_used, intruder_speed)
+
+    checker = ValidityChecker(env)
+    t0 = time.perf_counter()
+    grown = grow_rrt(env, seed=rng, options=options, checker=checker)
+    t_rrt = time.perf_counter() - t0
+    if grown.status != "success":
+        raise PlannerExhausted(
+            f"Algorithm 1 stopped ({grown.status}) after {grown.iterations} iterations with "
+            f"{len(grown.unvisited)} essential cut(s) unvisited: {list(grown.unvisited)}",
+            unvisited_cuts=list(grown.unvisited),
+            iterations=grown.iterations,
+            reason=grown.status,
+        )
+    iterations = grown.iterations
+
+    t0 = time.perf_counter()
+    pruned = prune(grown.route)
+    route, unserved, extra = _complete_representatives(env, pruned, rng, options, checker)
+    iterations += extra
+    t_prune = time.perf_counter() - t0
+    pruned_speeds = compute_speeds(env, route, intruder_speed=intruder_speed, unserved=unserved)
+
+    t0 = time.perf_counter()
+    simplified = simplify(env, route)
+    t_simplify = time.perf_counter() - t0
+    speeds = compute_speeds(env, simplified, intruder_speed=intruder_speed, unserved=unserved)
+
+    stages = (
+        Stage("rrt", grown.route, pruned_speeds.v_prime, t_rrt),
+        Stage("pruned", route, pruned_speeds.v_prime, t_prune),
+        Stage("simplified", simplified, speeds.v_prime, t_simplify),
+    )
+    return Plan(env, simplified, speeds, stages, seed_used, intruder_speed, iterations, unserved)
+
+
+#: Rounds of "assign representatives, grow into the R(v) still missed": a branch grown
+#: into one R(v) can bring new reflex vertices into view, which may need another round.
+MAX_REPRESENTATIVE_ROUNDS = 4
+
+
+def _complete_representatives(
+    env: Environment,
+    route: Route,
+    rng: np.random.Generator,
+    options: RRTOptions,
+    checker: ValidityChecker,
+) -> tuple[Route, tuple[int, ...], int]:
+    """Representatives for every reflex vertex the route sees (SPEC.md section 6).
+
+    Returns the route, the reflex vertices still unserved, and the samples drawn.
+    """
+    iterations = 0
+    unserved: tuple[int, ...] = ()
+    for _ in range(MAX_REPRESENTATIVE_ROUNDS):
+        assigned = assign_representatives(env, route)
+        route = assigned.route
+        if not assigned.needs_growth:
+            return route, (), iterations
+        targets = {k: env.star_region_shape(k).buffer(10 * env.eps) for k in assigned.needs_growth}
+        ext = extend_to_regions(env, route, targets, seed=rng, options=options, checker=checker)
+        iterations += ext.iterations
+        reps = [*route.representatives, *(Representative(k, v) for k, v in ext.reached.items())]
+        route = prune(ext.route.with_representatives(reps))
+        unserved = ext.unreached
+        if unserved:
+            break
+    final = assign_representatives(env, route)
+    return final.route, tuple(sorted({*unserved, *final.needs_growth})), iterations

@@ -1,0 +1,479 @@
+"""Algorithm 1: an RRT grown until it touches every essential cut (SPEC.md section 8).
+
+Errata applied (SPEC.md section 8): the standard Steer rule with step ``c_r``, the
+containment test is on the segment actually added, and a segment that crosses unvisited
+essential cuts is cut at the first crossing, which becomes that cut's coverage point.
+
+Ours, not the paper's: an optional goal bias ``beta`` (probability of sampling a uniform
+point of a random unvisited essential cut); ``beta = 0`` is the paper's baseline.
+
+Defaults (chosen with ``bench/plan.py``, see the constants below): the planner's default
+step and goal bias are :data:`DEFAULT_STEP_FRACTION` and :data:`DEFAULT_GOAL_BIAS`.
+
+The planner sees P only through :class:`ValidityChecker` (OMPL's habit), so the checker
+can be swapped or sped up without touching the algorithm.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from proute.errors import InvalidOption
+from proute.geometry import Environment
+from proute.geometry.predicates import cross2
+from proute.route import Route
+
+__all__ = [
+    "DEFAULT_GOAL_BIAS",
+    "DEFAULT_STEP_FRACTION",
+    "ExtensionResult",
+    "RRTOptions",
+    "RRTResult",
+    "ValidityChecker",
+    "extend_to_regions",
+    "grow_rrt",
+]
+
+FloatArray = NDArray[np.float64]
+
+#: Default Steer step c_r as a fraction of diam(P) (see bench/plan.py).
+DEFAULT_STEP_FRACTION = 0.05
+#: Default goal bias beta (see bench/plan.py); 0 reproduces the paper.
+DEFAULT_GOAL_BIAS = 0.1
+
+Status = Literal["success", "exhausted_iterations", "exhausted_time"]
+
+
+@dataclass(frozen=True)
+class RRTOptions:
+    """Options of Algorithm 1.
+
+    Attributes
+    ----------
+    step
+        Steer step c_r in the user's units; None means ``DEFAULT_STEP_FRACTION * diam``.
+    goal_bias
+        Probability beta of sampling a point of an unvisited essential cut; None means
+        :data:`DEFAULT_GOAL_BIAS`. 0 is the paper's algorithm.
+    max_iterations
+        Iteration budget (each iteration draws one sample).
+    time_limit_s
+        Wall-clock budget in seconds.
+    """
+
+    step: float | None = None
+    goal_bias: float | None = None
+    max_iterations: int = 50_000
+    time_limit_s: float = 20.0
+
+    def __post_init__(self) -> None:
+        if self.step is not None and not (np.isfinite(self.step) and self.step > 0):
+            raise InvalidOption(
+                f"rrt.step must be a positive number, got {self.step}",
+                field="rrt.step",
+                value=self.step,
+            )
+        if self.goal_bias is not None and not (0.0 <= self.goal_bias < 1.0):
+            raise InvalidOption(
+                f"rrt.goal_bias must be in [0, 1), got {self.goal_bias}",
+                field="rrt.goal_bias",
+                value=self.goal_bias,
+            )
+        if not (1 <= self.max_iterations <= 10_000_000):
+            raise InvalidOption(
+                f"rrt.max_iterations must be in [1, 10000000], got {self.max_iterations}",
+                field="rrt.max_iterations",
+                value=self.max_iterations,
+            )
+        if not (np.isfinite(self.time_limit_s) and 0 < self.time_limit_s <= 3600):
+            raise InvalidOption(
+                f"rrt.time_limit_s must be in (0, 3600], got {self.time_limit_s}",
+                field="rrt.time_limit_s",
+                value=self.time_limit_s,
+            )
+
+    def resolved_step(self, env: Environment) -> float:
+        """c_r in the user's units."""
+        return self.step if self.step is not None else DEFAULT_STEP_FRACTION * env.diam
+
+    def resolved_goal_bias(self) -> float:
+        """beta."""
+        return DEFAULT_GOAL_BIAS if self.goal_bias is None else self.goal_bias
+
+
+@dataclass(frozen=True)
+class RRTResult:
+    """Outcome of Algorithm 1 ("not found" is a result, STYLE.md).
+
+    Attributes
+    ----------
+    status
+        ``"success"`` when every essential cut was touched.
+    route
+        The tree grown (its coverage points name the visited cuts).
+    iterations
+        Samples drawn.
+    unvisited
+        Ids of essential cuts never touched (empty on success).
+    seconds
+        Wall-clock time.
+    """
+
+    status: Status
+    route: Route
+    iterations: int
+    unvisited: tuple[int, ...]
+    seconds: float
+
+
+class ValidityChecker:
+    """The planner's view of P: segment and point containment (OMPL's validity checker).
+
+    A clearance cache makes most RRT segments cheap: each tree vertex stores a lower bound
+    of its distance to the boundary (nearest of dense boundary samples minus their
+    spacing), and a segment shorter than its start's clearance lies in P without an exact
+    test. Everything else goes to :meth:`Environment.segment_in_polygon`.
+    """
+
+    def __init__(self, env: Environment) -> None:
+        self.env = env
+        spacing = env.diam / 400.0
+        pts = []
+        for a, b, length in zip(env.starts, env.ends, env.edge_lengths, strict=True):
+            m = max(1, int(np.ceil(length / spacing)))
+            t = np.arange(m) / m
+            pts.append(a[None, :] + t[:, None] * (b - a)[None, :])
+        self._samples = cKDTree(np.vstack(pts))
+        self._slack = 0.5 * spacing + env.eps
+
+    def clearance(self, point: FloatArray) -> float:
+        """Lower bound of the distance from an interior point to the boundary."""
+        d, _ = self._samples.query(point)
+        return max(0.0, float(d) - self._slack)
+
+    def segment_valid(self, a: FloatArray, b: FloatArray, clearance_a: float) -> bool:
+        """Whether [a, b] lies in P, given a's clearance (a must be in P)."""
+        if float(np.hypot(*(b - a))) < clearance_a:
+            return True
+        return self.env.segment_in_polygon(a, b)
+
+
+def _first_cut_crossing(
+    a: FloatArray, b: FloatArray, cut_a: FloatArray, cut_b: FloatArray, tol: float
+) -> tuple[NDArray[np.int64], float] | None:
+    """Cuts crossed by [a, b] at the smallest parameter t > 0 (ties within ``tol``)."""
+    d = b - a
+    e = cut_b - cut_a
+    denom = cross2(d[None, :], e)
+    rel = cut_a - a[None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = cross2(rel, e) / denom
+        u = cross2(rel, np.broadcast_to(d, e.shape)) / denom
+    length = float(np.hypot(*d))
+    tol_t = tol / max(length, tol)
+    e_len = np.hypot(e[:, 0], e[:, 1])
+    tol_u = tol / np.maximum(e_len, tol)
+    hit = (np.abs(denom) > 0) & (t > tol_t) & (t <= 1.0 + tol_t) & (u >= -tol_u) & (u <= 1 + tol_u)
+    if not np.any(hit):
+        return None
+    t_hit = np.where(hit, t, np.inf)
+    t_min = float(t_hit.min())
+    ids = np.nonzero(t_hit <= t_min + tol_t)[0]
+    return ids.astype(np.int64), min(t_min, 1.0)
+
+
+def _cuts_through(
+    point: FloatArray, cut_a: FloatArray, cut_b: FloatArray, tol: float
+) -> NDArray[np.int64]:
+    """Indices of cut segments passing within ``tol`` of ``point``."""
+    e = cut_b - cut_a
+    len2 = np.einsum("ij,ij->i", e, e)
+    t = np.clip(np.einsum("ij,ij->i", point[None, :] - cut_a, e) / len2, 0.0, 1.0)
+    closest = cut_a + t[:, None] * e
+    return np.nonzero(np.hypot(*(closest - point[None, :]).T) <= tol)[0].astype(np.int64)
+
+
+@dataclass
+class _Tree:
+    """Growable arrays of the RRT (private, mutable during growth only)."""
+
+    points: FloatArray
+    parent: NDArray[np.int64]
+    clearance: FloatArray
+    size: int = 0
+    coverage: dict[int, int] = field(default_factory=dict)
+
+    @classmethod
+    def with_capacity(cls, capacity: int) -> _Tree:
+        return cls(np.empty((capacity, 2)), np.empty(capacity, dtype=np.int64), np.empty(capacity))
+
+    def add(self, point: FloatArray, parent: int, clearance: float) -> int:
+        if self.size == len(self.points):
+            grow = len(self.points)
+            self.points = np.vstack([self.points, np.empty((grow, 2))])
+            self.parent = np.concatenate([self.parent, np.empty(grow, dtype=np.int64)])
+            self.clearance = np.concatenate([self.clearance, np.empty(grow)])
+        i = self.size
+        self.points[i] = point
+        self.parent[i] = parent
+        self.clearance[i] = clearance
+        self.size += 1
+        return i
+
+    def route(self) -> Route:
+        n = self.size
+        child = np.arange(1, n)
+        edges = np.stack([self.parent[1:n], child], axis=1) if n > 1 else np.zeros((0, 2), int)
+        return Route(self.points[:n].copy(), edges, dict(self.coverage))
+
+
+def grow_rrt(
+    env: Environment,
+    *,
+    seed: int | np.random.Generator | None,
+    options: RRTOptions | None = None,
+    checker: ValidityChecker | None = None,
+) -> RRTResult:
+    """Algorithm 1 of the paper with the errata of SPEC.md section 8.
+
+    Parameters
+    ----------
+    env
+        The environment; must have at least one essential cut.
+    seed
+        Seed or Generator (the same seed gives the same tree).
+    options
+        :class:`RRTOptions`; defaults when None.
+    checker
+        Validity checker to use (built from ``env`` when None).
+
+    Returns
+    -------
+    RRTResult
+        ``status == "success"`` when every essential cut has a coverage point.
+
+    Raises
+    ------
+    InvalidOption
+        When ``env`` has no essential cut (a convex polygon needs no RRT).
+    """
+    options = options or RRTOptions()
+    rng = np.random.default_rng(seed)
+    started = time.perf_counter()
+    cuts = env.essential_cuts
+    if not cuts:
+        raise InvalidOption("the polygon is convex: it has no essential cut to reach")
+    checker = checker or ValidityChecker(env)
+    step = options.resolved_step(env)
+    beta = options.resolved_goal_bias()
+    cut_a = np.array([c.segment[0] for c in cuts])
+    cut_b = np.array([c.segment[1] for c in cuts])
+    unvisited = np.ones(len(cuts), dtype=bool)
+    tol = 1e3 * env.eps
+    lo = np.array(env.bounds[:2])
+    hi = np.array(env.bounds[2:])
+
+    tree = _Tree.with_capacity(1024)
+    first = int(rng.integers(len(cuts)))
+    start = cut_a[first] + rng.random() * (cut_b[first] - cut_a[first])
+    root = tree.add(start, -1, checker.clearance(start))
+    for c in sorted({first, *_cuts_through(start, cut_a, cut_b, tol).tolist()}):
+        tree.coverage[c] = root
+        unvisited[c] = False
+
+    kd_points = tree.points[:1].copy()
+    kd = cKDTree(kd_points)
+    kd_size = 1
+    iterations = 0
+    status: Status = "success"
+    while unvisited.any():
+        if iterations >= options.max_iterations:
+            status = "exhausted_iterations"
+            break
+        if iterations % 256 == 0 and time.perf_counter() - started > options.time_limit_s:
+            status = "exhausted_time"
+            break
+        iterations += 1
+        if beta > 0.0 and rng.random() < beta:
+            open_ids = np.nonzero(unvisited)[0]
+            c = int(open_ids[rng.integers(len(open_ids))])
+            x_rand = cut_a[c] + rng.random() * (cut_b[c] - cut_a[c])
+        else:
+            x_rand = lo + rng.random(2) * (hi - lo)
+        nearest = _nearest(kd, kd_size, tree, x_rand)
+        x_near = tree.points[nearest]
+        delta = x_rand - x_near
+        dist = float(np.hypot(*delta))
+        if dist <= env.eps:
+            continue
+        x_new = x_rand if dist <= step else x_near + (step / dist) * delta
+        if not checker.segment_valid(x_near, x_new, float(tree.clearance[nearest])):
+            continue
+        open_ids = np.nonzero(unvisited)[0]
+        crossing = _first_cut_crossing(x_near, x_new, cut_a[open_ids], cut_b[open_ids], tol)
+        if crossing is not None:
+            ids, t = crossing
+            x_new = x_near + t * (x_new - x_near)
+        i = tree.add(x_new, nearest, checker.clearance(x_new))
+        if crossing is not None:
+            for c in open_ids[ids].tolist():
+                tree.coverage[c] = i
+                unvisited[c] = False
+        if tree.size - kd_size >= max(64, kd_size // 4):
+            kd = cKDTree(tree.points[: tree.size])
+            kd_size = tree.size
+    return RRTResult(
+        status=status,
+        route=tree.route(),
+        iterations=iterations,
+        unvisited=tuple(int(c) for c in np.nonzero(unvisited)[0]),
+        seconds=time.perf_counter() - started,
+    )
+
+
+def _nearest(kd: cKDTree, kd_size: int, tree: _Tree, x: FloatArray) -> int:
+    """Nearest tree vertex: a KD-tree over the first ``kd_size`` points plus a scan of the rest."""
+    d_kd, i_kd = kd.query(x)
+    best, best_d = int(i_kd), float(d_kd)
+    if tree.size > kd_size:
+        tail = tree.points[kd_size : tree.size] - x
+        d2 = np.einsum("ij,ij->i", tail, tail)
+        j = int(np.argmin(d2))
+        if d2[j] < best_d * best_d:
+            best = kd_size + j
+    return best
+
+
+@dataclass(frozen=True)
+class ExtensionResult:
+    """Outcome of :func:`extend_to_regions`.
+
+    Attributes
+    ----------
+    route
+        The grown tree (the input tree is its prefix: vertex ids are kept).
+    reached
+        Mapping target key -> vertex index of the first tree point in that region.
+    unreached
+        Keys of targets not reached within the budget.
+    iterations
+        Samples drawn.
+    """
+
+    route: Route
+    reached: dict[int, int]
+    unreached: tuple[int, ...]
+    iterations: int
+
+
+def extend_to_regions(
+    env: Environment,
+    route: Route,
+    targets: dict[int, shapely.Polygon],
+    *,
+    seed: int | np.random.Generator | None,
+    options: RRTOptions | None = None,
+    checker: ValidityChecker | None = None,
+) -> ExtensionResult:
+    """Grow an existing tree until it meets every target region (SPEC.md section 6).
+
+    Algorithm 1 with regions as extra targets: used when the route sees a reflex vertex
+    v but never meets R(v). A new segment that enters a target is cut at its first point
+    in the target, which becomes that target's vertex. Goal-biased samples are drawn
+    uniformly from the targets' bounding boxes.
+
+    Parameters
+    ----------
+    env
+        The environment.
+    route
+        The tree to extend (kept as the prefix of the result).
+    targets
+        Mapping key (e.g. a reflex vertex) -> closed region to reach.
+    seed
+        Seed or Generator.
+    options
+        Budget and step, as for :func:`grow_rrt`.
+    checker
+        Validity checker (built from ``env`` when None).
+    """
+    options = options or RRTOptions()
+    rng = np.random.default_rng(seed)
+    checker = checker or ValidityChecker(env)
+    step = options.resolved_step(env)
+    beta = max(options.resolved_goal_bias(), 0.2)
+    started = time.perf_counter()
+    tree = _Tree.with_capacity(max(1024, 2 * route.n_vertices))
+    tree.coverage = dict(route.coverage)
+    index = route.index
+    for i, p in enumerate(route.vertices):
+        tree.add(p, int(index.parent[i]), checker.clearance(p))
+    if len(route.edges) != route.n_vertices - 1:
+        raise ValueError("route is not a tree")
+    lo = np.array(env.bounds[:2])
+    hi = np.array(env.bounds[2:])
+    reached: dict[int, int] = {}
+    for key, region in targets.items():
+        inside = shapely.covers(region, shapely.points(route.vertices))
+        if np.any(inside):
+            reached[key] = int(np.nonzero(inside)[0][0])
+    open_keys = [k for k in targets if k not in reached]
+    kd = cKDTree(tree.points[: tree.size])
+    kd_size = tree.size
+    iterations = 0
+    while open_keys and iterations < options.max_iterations:
+        if iterations % 256 == 0 and time.perf_counter() - started > options.time_limit_s:
+            break
+        iterations += 1
+        if rng.random() < beta:
+            key = open_keys[int(rng.integers(len(open_keys)))]
+            x0, y0, x1, y1 = targets[key].bounds
+            x_rand = np.array([x0, y0]) + rng.random(2) * np.array([x1 - x0, y1 - y0])
+        else:
+            x_rand = lo + rng.random(2) * (hi - lo)
+        nearest = _nearest(kd, kd_size, tree, x_rand)
+        x_near = tree.points[nearest]
+        delta = x_rand - x_near
+        dist = float(np.hypot(*delta))
+        if dist <= env.eps:
+            continue
+        x_new = x_rand if dist <= step else x_near + (step / dist) * delta
+        if not checker.segment_valid(x_near, x_new, float(tree.clearance[nearest])):
+            continue
+        seg = shapely.LineString([x_near, x_new])
+        hit_key, hit_t = None, 2.0
+        for key in open_keys:
+            piece = targets[key].intersection(seg)
+            if piece.is_empty:
+                continue
+            t = min(seg.project(shapely.Point(c)) for c in _coords(piece)) / seg.length
+            if t < hit_t:
+                hit_key, hit_t = key, t
+        if hit_key is not None:
+            x_new = x_near + hit_t * (x_new - x_near)
+        i = tree.add(x_new, nearest, checker.clearance(x_new))
+        if hit_key is not None:
+            reached[hit_key] = i
+            open_keys.remove(hit_key)
+        if tree.size - kd_size >= max(64, kd_size // 4):
+            kd = cKDTree(tree.points[: tree.size])
+            kd_size = tree.size
+    grown = tree.route()
+    # rows of grown.edges are (parent, child) for child = 1..N-1; the first rows are the
+    # original vertices' edges, so keep the original edge list and append the new rows
+    new_edges = grown.edges[route.n_vertices - 1 :] if route.n_vertices > 0 else grown.edges
+    edges = np.vstack([route.edges, new_edges]) if len(new_edges) else route.edges
+    out = Route(grown.vertices, edges, route.coverage, route.representatives)
+    return ExtensionResult(out, reached, tuple(open_keys), iterations)
+
+
+def _coords(geom: shapely.Geometry) -> list[tuple[float, float]]:
+    """All coordinates of a (multi-part) geometry."""
+    return [tuple(c) for c in shapely.get_coordinates(geom).tolist()]
