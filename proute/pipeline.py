@@ -142,6 +142,7 @@ class Plan:
             "speeds": self.speeds.to_dict(),
             "stages": [s.to_dict() for s in self.stages],
             "unserved_reflex_vertices": list(self.unserved),
+            "intruder_speed": self.intruder_speed,
             "seed": self.seed,
             "version": VERSION,
         }

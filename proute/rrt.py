@@ -27,7 +27,7 @@ from scipy.spatial import cKDTree
 
 from proute.errors import InvalidOption
 from proute.geometry import Environment
-from proute.geometry.predicates import cross2
+from proute.geometry.predicates import cross2, point_segment_distance
 from proute.route import Route
 
 __all__ = [
@@ -37,14 +37,23 @@ __all__ = [
     "RRTOptions",
     "RRTResult",
     "ValidityChecker",
+    "default_step",
     "extend_to_regions",
     "grow_rrt",
 ]
 
 FloatArray = NDArray[np.float64]
 
-#: Default Steer step c_r as a fraction of diam(P) (see bench/plan.py).
+#: Upper bound of the default Steer step c_r as a fraction of diam(P) (bench/plan.py).
 DEFAULT_STEP_FRACTION = 0.05
+#: The default c_r is this multiple of the median clearance of interior points, clipped
+#: to [diam/400, DEFAULT_STEP_FRACTION * diam]: a fixed fraction of diam makes almost
+#: every step cross a wall in polygons with narrow corridors (measured: 19 vertices in
+#: 3000 iterations on a 1000-vertex AGPLIB polygon at diam/20).
+DEFAULT_STEP_CLEARANCES = 3.0
+#: Truncate blocked steps by default (bench/plan.py: the paper's rejection starves the
+#: tree in narrow corridors).
+DEFAULT_TRUNCATE = True
 #: Default goal bias beta (see bench/plan.py); 0 reproduces the paper.
 DEFAULT_GOAL_BIAS = 0.1
 
@@ -66,12 +75,18 @@ class RRTOptions:
         Iteration budget (each iteration draws one sample).
     time_limit_s
         Wall-clock budget in seconds.
+    truncate
+        When a steered segment leaves P, keep its part before the first wall crossing
+        (shortened by a margin) instead of discarding the sample. Ours, not the paper's:
+        ``False`` (with ``goal_bias=0``) is the paper's Algorithm 1. None means
+        :data:`DEFAULT_TRUNCATE`.
     """
 
     step: float | None = None
     goal_bias: float | None = None
     max_iterations: int = 50_000
     time_limit_s: float = 20.0
+    truncate: bool | None = None
 
     def __post_init__(self) -> None:
         if self.step is not None and not (np.isfinite(self.step) and self.step > 0):
@@ -100,12 +115,44 @@ class RRTOptions:
             )
 
     def resolved_step(self, env: Environment) -> float:
-        """c_r in the user's units."""
-        return self.step if self.step is not None else DEFAULT_STEP_FRACTION * env.diam
+        """c_r in the user's units (see :func:`default_step`)."""
+        return self.step if self.step is not None else default_step(env)
+
+    def resolved_truncate(self) -> bool:
+        """Whether blocked steps are truncated."""
+        return DEFAULT_TRUNCATE if self.truncate is None else self.truncate
 
     def resolved_goal_bias(self) -> float:
         """beta."""
         return DEFAULT_GOAL_BIAS if self.goal_bias is None else self.goal_bias
+
+
+def default_step(env: Environment) -> float:
+    """The planner's default Steer step c_r for P (deterministic in P).
+
+    ``DEFAULT_STEP_CLEARANCES`` times the median distance to the boundary of 256 interior
+    points drawn with a fixed seed, clipped to ``[diam/400, DEFAULT_STEP_FRACTION diam]``.
+    """
+    rng = np.random.default_rng(0)
+    lo = np.array(env.bounds[:2])
+    hi = np.array(env.bounds[2:])
+    inside = np.zeros((0, 2))
+    for _ in range(20):  # bounded: each round draws 1024 candidates
+        pts = lo + rng.random((1024, 2)) * (hi - lo)
+        inside = np.vstack([inside, pts[env.contains_points(pts)]])
+        if len(inside) >= 256:
+            break
+    if len(inside) == 0:
+        return DEFAULT_STEP_FRACTION * env.diam
+    inside = inside[:256]
+    clearance = np.empty(len(inside))
+    for start in range(0, len(inside), 64):
+        chunk = inside[start : start + 64]
+        clearance[start : start + 64] = point_segment_distance(chunk, env.starts, env.ends).min(
+            axis=1
+        )
+    step = DEFAULT_STEP_CLEARANCES * float(np.median(clearance))
+    return float(np.clip(step, env.diam / 400.0, DEFAULT_STEP_FRACTION * env.diam))
 
 
 @dataclass(frozen=True)
@@ -134,15 +181,27 @@ class RRTResult:
 
 
 class ValidityChecker:
-    """The planner's view of P: segment and point containment (OMPL's validity checker).
+    """The planner's view of P: segment containment (OMPL's validity checker).
 
-    A clearance cache makes most RRT segments cheap: each tree vertex stores a lower bound
-    of its distance to the boundary (nearest of dense boundary samples minus their
-    spacing), and a segment shorter than its start's clearance lies in P without an exact
-    test. Everything else goes to :meth:`Environment.segment_in_polygon`.
+    Two fast paths decide almost every RRT segment without the exact predicate:
+
+    - clearance: each tree vertex stores a lower bound of its distance to the boundary
+      (nearest of dense boundary samples minus their spacing); a segment shorter than its
+      start's clearance lies in P;
+    - a uniform grid of edges: only the edges in the cells under the segment's bounding
+      box are tested. No edge within eps of the segment means the segment lies in P (its
+      start does); a proper crossing means it does not. Only a contact within eps (a
+      graze, a run along a wall) goes to :meth:`Environment.segment_in_polygon`.
+
+    Parameters
+    ----------
+    env
+        The environment.
+    cell
+        Grid cell size; default diam / 32.
     """
 
-    def __init__(self, env: Environment) -> None:
+    def __init__(self, env: Environment, cell: float | None = None) -> None:
         self.env = env
         spacing = env.diam / 400.0
         pts = []
@@ -152,17 +211,94 @@ class ValidityChecker:
             pts.append(a[None, :] + t[:, None] * (b - a)[None, :])
         self._samples = cKDTree(np.vstack(pts))
         self._slack = 0.5 * spacing + env.eps
+        self._cell = cell or env.diam / 32.0
+        self._origin = np.array(env.bounds[:2]) - env.eps
+        lo = np.floor((np.minimum(env.starts, env.ends) - self._origin) / self._cell).astype(int)
+        hi = np.floor((np.maximum(env.starts, env.ends) - self._origin) / self._cell).astype(int)
+        self._shape = (int(hi[:, 0].max()) + 1, int(hi[:, 1].max()) + 1)
+        buckets: dict[tuple[int, int], list[int]] = {}
+        for k in range(env.n):
+            for i in range(lo[k, 0], hi[k, 0] + 1):
+                for j in range(lo[k, 1], hi[k, 1] + 1):
+                    buckets.setdefault((i, j), []).append(k)
+        self._buckets = {key: np.array(v, dtype=np.int64) for key, v in buckets.items()}
+        self._empty = np.zeros(0, dtype=np.int64)
 
     def clearance(self, point: FloatArray) -> float:
         """Lower bound of the distance from an interior point to the boundary."""
         d, _ = self._samples.query(point)
         return max(0.0, float(d) - self._slack)
 
+    def _candidates(self, a: FloatArray, b: FloatArray) -> NDArray[np.int64]:
+        lo = np.floor((np.minimum(a, b) - self.env.eps - self._origin) / self._cell).astype(int)
+        hi = np.floor((np.maximum(a, b) + self.env.eps - self._origin) / self._cell).astype(int)
+        parts = [
+            self._buckets[key]
+            for i in range(max(lo[0], 0), min(hi[0], self._shape[0] - 1) + 1)
+            for j in range(max(lo[1], 0), min(hi[1], self._shape[1] - 1) + 1)
+            if (key := (i, j)) in self._buckets
+        ]
+        if not parts:
+            return self._empty
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
     def segment_valid(self, a: FloatArray, b: FloatArray, clearance_a: float) -> bool:
         """Whether [a, b] lies in P, given a's clearance (a must be in P)."""
-        if float(np.hypot(*(b - a))) < clearance_a:
-            return True
-        return self.env.segment_in_polygon(a, b)
+        return self.blocked_at(a, b, clearance_a) is None
+
+    def blocked_at(self, a: FloatArray, b: FloatArray, clearance_a: float) -> float | None:
+        """None if [a, b] lies in P, else a parameter t in [0, 1] where it first fails.
+
+        ``t`` is the first proper crossing of an edge when there is one (so [a, a + s (b -
+        a)] for s < t misses those edges), else 0.
+        """
+        d = b - a
+        length = float(np.hypot(*d))
+        if length < clearance_a:
+            return None
+        idx = self._candidates(a, b)
+        if idx.size == 0:
+            return None
+        eps = self.env.eps
+        p = self.env.starts[idx]
+        q = self.env.ends[idx]
+        e = q - p
+        e_len = np.hypot(e[:, 0], e[:, 1])
+        side_p = (d[0] * (p[:, 1] - a[1]) - d[1] * (p[:, 0] - a[0])) / length
+        side_q = (d[0] * (q[:, 1] - a[1]) - d[1] * (q[:, 0] - a[0])) / length
+        side_a = (e[:, 0] * (a[1] - p[:, 1]) - e[:, 1] * (a[0] - p[:, 0])) / e_len
+        side_b = (e[:, 0] * (b[1] - p[:, 1]) - e[:, 1] * (b[0] - p[:, 0])) / e_len
+        apart = ((side_p > eps) & (side_q > eps)) | ((side_p < -eps) & (side_q < -eps))
+        apart |= ((side_a > eps) & (side_b > eps)) | ((side_a < -eps) & (side_b < -eps))
+        if apart.all():
+            return None
+        proper = (((side_p > eps) & (side_q < -eps)) | ((side_p < -eps) & (side_q > eps))) & (
+            ((side_a > eps) & (side_b < -eps)) | ((side_a < -eps) & (side_b > eps))
+        )
+        if proper.any():
+            # parameter of each crossing along [a, b]: side_a / (side_a - side_b)
+            t = side_a[proper] / (side_a[proper] - side_b[proper])
+            return float(t.min())
+        return None if self.env.segment_in_polygon(a, b) else 0.0
+
+
+#: A truncated step keeps this fraction of the free part before the first crossing, and
+#: is dropped when shorter than MIN_TRUNCATED of the full step.
+TRUNCATE_KEEP = 0.9
+MIN_TRUNCATED = 0.05
+
+
+def _steer_valid(
+    checker: ValidityChecker, a: FloatArray, b: FloatArray, clearance_a: float, truncate: bool
+) -> FloatArray | None:
+    """The end of the valid step from a toward b, or None (see RRTOptions.truncate)."""
+    t = checker.blocked_at(a, b, clearance_a)
+    if t is None:
+        return b
+    if not truncate or t * TRUNCATE_KEEP < MIN_TRUNCATED:
+        return None
+    end = a + (t * TRUNCATE_KEEP) * (b - a)
+    return end if checker.blocked_at(a, end, clearance_a) is None else None
 
 
 def _first_cut_crossing(
@@ -273,6 +409,7 @@ def grow_rrt(
     checker = checker or ValidityChecker(env)
     step = options.resolved_step(env)
     beta = options.resolved_goal_bias()
+    truncate = options.resolved_truncate()
     cut_a = np.array([c.segment[0] for c in cuts])
     cut_b = np.array([c.segment[1] for c in cuts])
     unvisited = np.ones(len(cuts), dtype=bool)
@@ -314,7 +451,8 @@ def grow_rrt(
         if dist <= env.eps:
             continue
         x_new = x_rand if dist <= step else x_near + (step / dist) * delta
-        if not checker.segment_valid(x_near, x_new, float(tree.clearance[nearest])):
+        x_new = _steer_valid(checker, x_near, x_new, float(tree.clearance[nearest]), truncate)
+        if x_new is None:
             continue
         open_ids = np.nonzero(unvisited)[0]
         crossing = _first_cut_crossing(x_near, x_new, cut_a[open_ids], cut_b[open_ids], tol)
@@ -409,6 +547,7 @@ def extend_to_regions(
     checker = checker or ValidityChecker(env)
     step = options.resolved_step(env)
     beta = max(options.resolved_goal_bias(), 0.2)
+    truncate = options.resolved_truncate()
     started = time.perf_counter()
     tree = _Tree.with_capacity(max(1024, 2 * route.n_vertices))
     tree.coverage = dict(route.coverage)
@@ -445,7 +584,8 @@ def extend_to_regions(
         if dist <= env.eps:
             continue
         x_new = x_rand if dist <= step else x_near + (step / dist) * delta
-        if not checker.segment_valid(x_near, x_new, float(tree.clearance[nearest])):
+        x_new = _steer_valid(checker, x_near, x_new, float(tree.clearance[nearest]), truncate)
+        if x_new is None:
             continue
         seg = shapely.LineString([x_near, x_new])
         hit_key, hit_t = None, 2.0

@@ -17,6 +17,7 @@ O(k * E) shadow evaluations plus O(k^2) cheap combinations and distance look-ups
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -24,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from proute.geometry import Environment, Pocket
-from proute.geometry.shadows import ShadowUnion, shadow_union_along_segment
+from proute.geometry import Environment
+from proute.geometry.shadows import ShadowUnion, shadow_extremes_along_segment
 from proute.route import Route
 
 __all__ = ["PairSpeed", "SpeedReport", "compute_speeds", "pair_regions"]
@@ -133,21 +134,19 @@ class _EdgeShadows:
         hit = self.cache.get(key)
         if hit is None:
             a, b = self.route.edges[edge]
-            hit = shadow_union_along_segment(
+            hit = shadow_extremes_along_segment(
                 self.env, k, self.route.vertices[a], self.route.vertices[b]
             )
             self.cache[key] = hit
         return hit
 
 
-def _path_edges(
-    route: Route, path: Sequence[int], edge_id: dict[tuple[int, int], int]
-) -> list[int]:
-    return [edge_id[(min(a, b), max(a, b))] for a, b in zip(path[:-1], path[1:], strict=True)]
+def _path_edges(path: Sequence[int], edge_id: dict[tuple[int, int], int]) -> list[int]:
+    return [edge_id[(min(a, b), max(a, b))] for a, b in itertools.pairwise(path)]
 
 
-def _union(env: Environment, k: int, parts: Sequence[ShadowUnion]) -> ShadowUnion:
-    return ShadowUnion.combine(env, k, parts)
+def _union(k: int, parts: Sequence[ShadowUnion]) -> ShadowUnion:
+    return ShadowUnion(k).combine(*parts)
 
 
 def pair_regions(
@@ -158,23 +157,19 @@ def pair_regions(
     edge_id = {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(route.edges.tolist())}
     ri, rj = route.representatives[i], route.representatives[j]
     path = route.index.path(ri.vertex, rj.vertex)
-    edges = _path_edges(route, path, edge_id)
+    edges = _path_edges(path, edge_id)
     if not edges:  # a single point: the shadows at that point
         point = route.vertices[ri.vertex]
         return (
-            shadow_union_along_segment(env, ri.reflex_vertex, point, point),
-            shadow_union_along_segment(env, rj.reflex_vertex, point, point),
+            shadow_extremes_along_segment(env, ri.reflex_vertex, point, point),
+            shadow_extremes_along_segment(env, rj.reflex_vertex, point, point),
             path,
         )
     return (
-        _union(env, ri.reflex_vertex, [cache.get(ri.reflex_vertex, e) for e in edges]),
-        _union(env, rj.reflex_vertex, [cache.get(rj.reflex_vertex, e) for e in edges]),
+        _union(ri.reflex_vertex, [cache.get(ri.reflex_vertex, e) for e in edges]),
+        _union(rj.reflex_vertex, [cache.get(rj.reflex_vertex, e) for e in edges]),
         path,
     )
-
-
-def _region(union: ShadowUnion) -> list[Pocket]:
-    return [p for p in (union.u_side, union.w_side) if p is not None]
 
 
 def compute_speeds(
@@ -213,7 +208,7 @@ def compute_speeds(
                 rows.append(PairSpeed(i, j, length, None, 0.0))
                 continue
             r_i, r_j, _ = pair_regions(env, route, i, j, _cache=cache)
-            region_i, region_j = _region(r_i), _region(r_j)
+            region_i, region_j = r_i.pockets, r_j.pockets
             if not region_i or not region_j:
                 rows.append(PairSpeed(i, j, length, None, 0.0))
                 continue
