@@ -27,6 +27,7 @@ from proute.geometry.polygon import normalize_polygon
 
 if TYPE_CHECKING:
     from proute.geometry.geodesic import GeodesicIndex
+    from proute.geometry.visibility import VisibilityIndex
 
 __all__ = ["Cut", "Environment", "Pocket"]
 
@@ -41,11 +42,15 @@ class Pocket:
     Attributes
     ----------
     start, end
-        The chain as a CCW interval of arc positions (SPEC.md section 1).
+        The chain as a CCW interval of arc positions (SPEC.md section 1). For a cut's
+        pocket the chain is trimmed of end pieces that lie on the chord's line (walls
+        the cut runs along, see :meth:`Environment.chain_core`): the region is the same,
+        but the ring stays simple and equal regions get equal intervals.
     chord
         (2, 2) array: the chord's endpoints (for a cut: reflex vertex, hit point).
     ring
-        (m, 2) CCW ring of the region: the chain's points from ``start`` to ``end``.
+        (m, 2) CCW ring of the region: the chain's points from ``start`` to ``end``
+        (closing it runs along the chord's line).
     """
 
     start: float
@@ -126,6 +131,8 @@ class Environment:
         self.edge_lengths: FloatArray = np.hypot(*(self.ends - self.starts).T)
         self.cumulative: FloatArray = np.concatenate(([0.0], np.cumsum(self.edge_lengths)))
         self.perimeter: float = float(self.cumulative[-1])
+        # pocket chain closures of the cuts (see chain_closure), filled in by ``cuts``
+        self._cut_chains: tuple[tuple[float, float], ...] = ()
 
     def __repr__(self) -> str:
         return f"Environment(n={self.n}, reflex={len(self.reflex_vertices)})"
@@ -158,8 +165,14 @@ class Environment:
         """Line of sight between two points of P (alias of :meth:`segment_in_polygon`)."""
         return self.segment_in_polygon(a, b)
 
-    def ray_exit(self, origin: Any, direction: Any) -> tuple[FloatArray, float] | None:
-        """First exit point of a ray from a point of P, see :func:`predicates.ray_exit`."""
+    def ray_exit(
+        self, origin: Any, direction: Any, stop_side: int = 0
+    ) -> tuple[FloatArray, float] | None:
+        """End of a ray from a point of P (exit, or a contact from ``stop_side``).
+
+        See :func:`predicates.ray_exit`: ``stop_side`` is the side (+1 left, -1 right of
+        the ray) of the region the resulting chord bounds.
+        """
         return predicates.ray_exit(
             np.asarray(origin, dtype=float),
             np.asarray(direction, dtype=float),
@@ -167,6 +180,7 @@ class Environment:
             self.ends,
             self.eps,
             self.diam,
+            stop_side,
         )
 
     # ------------------------------------------------------------ boundary positions
@@ -224,6 +238,97 @@ class Environment:
             )[0, 0]
         )
 
+    def chain_core(self, start: float, end: float, chord: Any) -> tuple[float, float]:
+        """The chain ``[start, end]`` without its end pieces on the chord's line.
+
+        A cut that runs along a collinear wall to where it leaves P (see
+        :func:`predicates.ray_exit`) leaves boundary pieces on the chord's line at the
+        ends of its pocket's chain: they add nothing to the region but make its ring
+        fold back on itself and make equal regions have different intervals (the two
+        cuts closing a room in a floor plan). Dropping them fixes both.
+
+        Parameters
+        ----------
+        start, end
+            CCW chain as arc positions; its endpoints are the chord's endpoints.
+        chord
+            (2, 2) chord endpoints.
+
+        Returns
+        -------
+        (start, end) of the trimmed chain as arc positions.
+        """
+        chord_arr = np.asarray(chord, dtype=float).reshape(2, 2)
+        d = chord_arr[1] - chord_arr[0]
+        norm = float(np.hypot(*d))
+        length = self.chain_length(start, end)
+        offsets = (self.cumulative[:-1] - start) % self.perimeter
+        inner = np.nonzero((offsets > self.eps) & (offsets < length - self.eps))[0]
+        inner = inner[np.argsort(offsets[inner])]
+        if norm <= self.eps or inner.size == 0:
+            return float(start % self.perimeter), float(end % self.perimeter)
+        on_line = np.abs(predicates.cross2(d[None, :], self.vertices[inner] - chord_arr[0])) <= (
+            self.eps * norm
+        )
+        # the chain's endpoints lie on the chord, so a run of on-line vertices at either
+        # end means the boundary runs along the chord's line there
+        lo = 0
+        while lo < inner.size and on_line[lo]:
+            lo += 1
+        hi = inner.size
+        while hi > lo and on_line[hi - 1]:
+            hi -= 1
+        new_start = float(self.cumulative[inner[lo - 1]]) if lo > 0 else start
+        new_end = float(self.cumulative[inner[hi]]) if hi < inner.size else end
+        return float(new_start % self.perimeter), float(new_end % self.perimeter)
+
+    def chain_closure(self, start: float, end: float, chord: Any, side: int) -> tuple[float, float]:
+        """The trimmed chain extended by the walls on the chord that face the region.
+
+        Where a cut runs along a wall whose interior side is the region's side, the
+        wall bounds the region (through the chord) even when it belongs to the other
+        chain. Pocket j lies in pocket i iff j's :meth:`chain_core` lies in this
+        closure of i's chain.
+
+        Parameters
+        ----------
+        start, end
+            The trimmed chain (:meth:`chain_core`) as arc positions.
+        chord
+            (2, 2) chord endpoints [v, h].
+        side
+            +1 when the region is left of v -> h (forward cuts), -1 when right.
+        """
+        chord_arr = np.asarray(chord, dtype=float).reshape(2, 2)
+        d = chord_arr[1] - chord_arr[0]
+        norm = float(np.hypot(*d))
+        if norm <= self.eps:
+            return start, end
+
+        def on_line(k: int) -> bool:
+            rel = self.vertices[k] - chord_arr[0]
+            return abs(float(d[0] * rel[1] - d[1] * rel[0])) <= self.eps * norm
+
+        def walk(s: float, step: int) -> float:
+            half = 0.5 * self.perimeter
+            gap = np.abs((self.cumulative[:-1] - s + half) % self.perimeter - half)
+            k = int(np.argmin(gap))
+            if gap[k] > self.eps:
+                return s  # inside an edge: no wall starts here
+            for _ in range(self.n):
+                nk = (k + step) % self.n
+                if not on_line(nk):
+                    break
+                # a CCW edge has P on its left: it faces the region iff it runs along
+                # v -> h for a region on the left, against it for one on the right
+                direction = self.vertices[nk] - self.vertices[k]
+                if step * side * float(direction @ d) <= 0.0:
+                    break
+                k = nk
+            return float(self.cumulative[k])
+
+        return walk(start, -1), walk(end, +1)
+
     def make_pocket(self, start: float, end: float, chord: Any) -> Pocket:
         """A :class:`Pocket` for the CCW chain ``[start, end]`` closed by ``chord``."""
         chord_arr = np.asarray(chord, dtype=float).reshape(2, 2)
@@ -250,21 +355,26 @@ class Environment:
     def cuts(self) -> tuple[Cut, ...]:
         """Every cut C+(v), C-(v) of every reflex vertex, in (vertex, kind) order."""
         out: list[Cut] = []
+        chains: list[tuple[float, float]] = []
         for k in self.reflex_vertices:
             v = self.vertices[k]
             u = self.vertices[k - 1]
             w = self.vertices[(k + 1) % self.n]
             for kind, direction in (("forward", v - u), ("backward", v - w)):
-                hit = self.ray_exit(v, direction)
+                # the pocket lies left of v -> h for forward cuts, right for backward
+                hit = self.ray_exit(v, direction, 1 if kind == "forward" else -1)
                 if hit is None:  # a reflex vertex always has interior ahead of both edges
                     raise RuntimeError(f"cut ray of reflex vertex {k} ({kind}) leaves P at once")
                 point, where = hit
                 s_v = float(self.cumulative[k])
                 s_h = self.arc_position(where)
-                if kind == "forward":  # pocket holds u: chain from h CCW to v
-                    pocket = self.make_pocket(s_h, s_v, [v, point])
-                else:  # pocket holds w: chain from v CCW to h
-                    pocket = self.make_pocket(s_v, s_h, [v, point])
+                # forward: pocket holds u, chain from h CCW to v; backward: holds w,
+                # chain from v CCW to h
+                chain = (s_h, s_v) if kind == "forward" else (s_v, s_h)
+                core = self.chain_core(*chain, [v, point])
+                side = 1 if kind == "forward" else -1
+                chains.append(self.chain_closure(*core, [v, point], side))
+                pocket = self.make_pocket(*core, [v, point])
                 out.append(
                     Cut(
                         index=len(out),
@@ -275,6 +385,8 @@ class Environment:
                         pocket=pocket,
                     )
                 )
+        # the pockets' chain closures, for pocket inclusion in essential_cuts
+        self._cut_chains = tuple(chains)
         return tuple(out)
 
     @cached_property
@@ -282,13 +394,20 @@ class Environment:
         """Cuts whose pocket contains no other cut's pocket (SPEC.md section 1).
 
         Identical pockets keep one cut, the lowest (vertex, kind) index.
+
+        Pocket j lies in pocket i iff j's trimmed chain (:meth:`chain_core`) lies in the
+        closure of i's (:meth:`chain_closure`: plus the walls on i's chord facing i).
+        Comparing the plain chains misses equal and nested regions when cuts run along
+        collinear walls (SPEC.md: the ray runs on to where it leaves P).
         """
         cuts = self.cuts
         if not cuts:
             return ()
         starts = np.array([c.pocket.start for c in cuts])
         ends = np.array([c.pocket.end for c in cuts])
-        inc = _chain_inclusion(starts, ends, starts, ends, self.perimeter, self.eps)
+        outer_starts = np.array([chain[0] for chain in self._cut_chains])
+        outer_ends = np.array([chain[1] for chain in self._cut_chains])
+        inc = _chain_inclusion(outer_starts, outer_ends, starts, ends, self.perimeter, self.eps)
         # inc[i, j]: pocket j inside pocket i
         equal = inc & inc.T
         strict = inc & ~equal
@@ -354,6 +473,13 @@ class Environment:
         return out
 
     # ------------------------------------------------------- visibility, shadows (§3-4)
+    @cached_property
+    def _visibility_index(self) -> VisibilityIndex:
+        """Triangulation and per-vertex Vis cache for visibility queries (SPEC.md 3)."""
+        from proute.geometry.visibility import VisibilityIndex
+
+        return VisibilityIndex.build(self.vertices)
+
     def visibility_polygon(self, point: Any) -> FloatArray:
         """Vis(x) as an (m, 2) CCW ring (SPEC.md section 3); x may lie on the boundary."""
         from proute.geometry.visibility import visibility_polygon

@@ -97,6 +97,16 @@ def _check_duplicates(arr: NDArray[np.float64], eps: float) -> None:
         )
 
 
+def _all_collinear(arr: NDArray[np.float64], eps: float) -> bool:
+    """Whether every vertex lies within ``eps`` of one line."""
+    rel = arr - arr[0]
+    far = rel[int(np.argmax(np.hypot(*rel.T)))]
+    norm = float(np.hypot(*far))
+    if norm <= eps:
+        return True
+    return bool(np.all(np.abs(rel[:, 0] * far[1] - rel[:, 1] * far[0]) <= eps * norm))
+
+
 def _check_simple(arr: NDArray[np.float64], eps: float) -> None:
     """Refuse crossing or touching edges, and spikes (adjacent edges folding back)."""
     n = len(arr)
@@ -106,6 +116,10 @@ def _check_simple(arr: NDArray[np.float64], eps: float) -> None:
     left, right = tree.query(lines, predicate="dwithin", distance=eps)
     keep = left < right
     left, right = left[keep], right[keep]
+    # report the lowest pair first: deterministic, and a fold at a vertex (adjacent
+    # edges) is named before the touch it also causes further along
+    order = np.lexsort((right, left))
+    left, right = left[order], right[order]
     for i, j in zip(left.tolist(), right.tolist(), strict=True):
         adjacent = j == i + 1 or (i == 0 and j == n - 1)
         if adjacent:
@@ -176,9 +190,14 @@ def normalize_polygon(vertices: Sequence[Sequence[float]] | Any) -> NDArray[np.f
     eps = 1e-9 * diam
     _check_duplicates(arr, eps)
     area = signed_area(arr)
-    if abs(area) <= 1e-12 * diam * diam:
+    degenerate = abs(area) <= 1e-12 * diam * diam
+    # a crossing ring can have zero *signed* area (a symmetric bowtie): only call it
+    # zero area when it is, and otherwise let _check_simple name the crossing edges
+    if degenerate and _all_collinear(arr, eps):
         raise InvalidPolygon(f"the polygon has zero area ({area:.3g})", code="zero_area", area=area)
     _check_simple(arr, eps)
+    if degenerate:
+        raise InvalidPolygon(f"the polygon has zero area ({area:.3g})", code="zero_area", area=area)
     if area < 0:
         arr = arr[::-1]
     out = np.ascontiguousarray(arr, dtype=np.float64)

@@ -89,9 +89,11 @@ def points_in_polygon(
         x_at = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
     crossings = np.count_nonzero(straddle & (x < x_at), axis=1)
     inside = (crossings % 2) == 1
-    if eps > 0.0:
-        near = point_segment_distance(points, starts, ends).min(axis=1) <= eps
-        inside |= near
+    if eps > 0.0 and not inside.all():
+        # only points the crossing number puts outside can be within eps of the boundary
+        out = np.nonzero(~inside)[0]
+        near = point_segment_distance(points[out], starts, ends).min(axis=1) <= eps
+        inside[out[near]] = True
     return inside
 
 
@@ -195,14 +197,24 @@ def ray_exit(
     ends: FloatArray,
     eps: float,
     reach: float,
+    stop_side: int = 0,
 ) -> tuple[FloatArray, float] | None:
-    """First point where the ray from ``origin`` along ``direction`` leaves P.
+    """Where the ray from ``origin`` along ``direction`` ends: it leaves P, or it meets
+    the boundary from the side ``stop_side``.
 
-    The ray is followed through grazing contacts (a vertex it touches without leaving
-    P) and along collinear walls; it stops at the first boundary point beyond which it
-    is outside P. Decision (SPEC.md section 1 says "first boundary point"): stopping at
-    a grazing contact would cut a pocket short and break the pocket property "no point
-    outside sees the interior of the extended edge", so we stop where the ray exits.
+    SPEC.md section 1 says "first boundary point". In general position that is where
+    the ray leaves P; at a degenerate contact (the ray grazes a vertex, or runs along a
+    collinear wall) the two readings differ, and the right one depends on the side of
+    the region the chord bounds (the pocket, or a shadow):
+
+    - the boundary touches the ray from the region's side (``stop_side``: +1 left of the
+      ray, -1 right): the region ends there, beyond it lies another part of P that the
+      region's points cannot see past the contact, so the ray stops;
+    - the boundary touches it from the other side: the region goes on past the contact,
+      so the ray goes on (stopping there would give a chord that does not separate the
+      region from the rest of P).
+
+    With ``stop_side = 0`` only exits stop the ray.
 
     Parameters
     ----------
@@ -211,15 +223,17 @@ def ray_exit(
     direction
         (2,) direction (need not be unit).
     starts, ends
-        (n, 2) polygon edges.
+        (n, 2) polygon edges; vertex k is ``starts[k]``.
     eps
         Length tolerance.
     reach
         A length larger than the polygon's diameter.
+    stop_side
+        +1, -1 or 0, see above.
 
     Returns
     -------
-    (point, where) with ``where = edge_index + parameter`` of the exit point, or None if
+    (point, where) with ``where = edge_index + parameter`` of the end point, or None if
     the ray leaves P at once (the first piece is outside).
     """
     origin = np.asarray(origin, dtype=float)
@@ -234,8 +248,20 @@ def ray_exit(
     gaps = knots[1:] - knots[:-1]
     probes = origin[None, :] + (mids * total)[:, None] * u[None, :]
     inside = points_in_polygon(probes, starts, ends, eps) | (gaps <= tol_t)
-    outside = np.nonzero(~inside)[0]
-    if outside.size == 0 or outside[0] == 0:
+    if not inside[0]:
         return None
-    k = int(outside[0])  # piece k runs from knots[k] to knots[k+1]; contact k-1 starts it
-    return origin + knots[k] * total * u, float(where[k - 1])
+    # ends[c] is True where the ray ends at contact c: the piece after it is outside, or
+    # (stop_side) a vertex contact whose boundary leaves the ray on the region's side
+    ends_at = ~inside[1:]
+    if stop_side and t.size:
+        n = len(starts)
+        is_vertex = np.abs(where - np.round(where)) == 0.0
+        idx = np.round(where).astype(np.int64) % n
+        for nb in (idx - 1, (idx + 1) % n):
+            side = cross2(u[None, :], starts[nb] - origin[None, :])
+            ends_at |= is_vertex & (side * stop_side > eps)
+    hits = np.nonzero(ends_at)[0]
+    if hits.size == 0:  # unreachable for a bounded P: the far end is outside
+        return None
+    c = int(hits[0])
+    return origin + knots[c + 1] * total * u, float(where[c])
