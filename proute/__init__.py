@@ -9,6 +9,7 @@ from proute.errors import (
     InvalidOption,
     InvalidPolygon,
     InvalidState,
+    NoFeasibleStart,
     OutsidePolygon,
     PlannerExhausted,
     ProuteError,
@@ -23,9 +24,26 @@ __all__ = [
     "InvalidOption",
     "InvalidPolygon",
     "InvalidState",
+    "NoFeasibleStart",
     "OutsidePolygon",
+    "Plan",
     "PlannerExhausted",
     "Pocket",
     "ProuteError",
     "__version__",
+    "plan",
+    "simulate",
 ]
+
+
+def __getattr__(name: str) -> object:
+    """Lazy access to the planner and simulator (they import the whole geometry stack)."""
+    if name in ("plan", "Plan"):
+        from proute import pipeline
+
+        return getattr(pipeline, name)
+    if name == "simulate":
+        from proute.simulate import simulate
+
+        return simulate
+    raise AttributeError(f"module 'proute' has no attribute {name!r}")

@@ -11,6 +11,7 @@ response body) and a ``details`` dict with the offending values.
     ├── InvalidOption       an option or argument out of range
     ├── OutsidePolygon      a query point (intruder, guard) is not in P
     ├── InvalidState        a tracking state that is malformed, forged or stale
+    ├── NoFeasibleStart     Algorithm 3 finds no guard start for the intruder's start
     └── PlannerExhausted    the RRT ran out of iterations or time (SPEC.md section 8)
 """
 
@@ -22,6 +23,7 @@ __all__ = [
     "InvalidOption",
     "InvalidPolygon",
     "InvalidState",
+    "NoFeasibleStart",
     "OutsidePolygon",
     "PlannerExhausted",
     "ProuteError",
@@ -76,6 +78,13 @@ class InvalidState(ProuteError):
     """A tracking state is malformed, forged, or belongs to another plan."""
 
     default_code = "invalid_state"
+
+
+class NoFeasibleStart(ProuteError):
+    """Algorithm 3 finds no route point that sees x_I(0) and meets every reachability
+    constraint (SPEC.md section 10); the message names the failing constraint."""
+
+    default_code = "no_feasible_start"
 
 
 class PlannerExhausted(ProuteError):

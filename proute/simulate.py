@@ -1,0 +1,597 @@
+"""Adversarial simulation of the tracking strategy (SPEC.md section 10).
+
+:func:`simulate` runs an intruder strategy against the guard of Algorithms 3 and 4
+(:mod:`proute.tracking`), through the same stateless step function the HTTP service uses,
+and measures what the paper does not prove for discrete steps: the fraction of steps
+with line of sight, the first loss, the largest guard speed used, and two checks that
+must stay at 0 (guard off the route, guard faster than its cap).
+
+Intruder strategies (each moves at most v_I dt per step, along geodesic shortest paths,
+so it stays in P):
+
+- ``"random_waypoints"``: uniform random points of P, one after the other.
+- ``"greedy_escape"``: every step, toward the geodesically nearest point hidden from the
+  guard's current position, among a fixed sample of P (uniform points plus a small ring
+  of points around every reflex vertex, where shadows open first). When nothing in the
+  sample is hidden it walks to random waypoints.
+- ``"worst_pair_shuttle"``: back and forth between the regions R'_ij(p_i), R'_ij(p_j) of
+  the worst pair (largest v'_ij), aiming at the points that realise D_ij (just inside
+  each region), which forces the guard to run the whole of L_ij while the intruder runs
+  about D_ij. Without a pair (v' = 0) it walks to random waypoints.
+- ``"scripted"``: a given list of points visited in order (geodesically), then it stays.
+
+Shortest paths come from the reflex-vertex visibility graph of
+:class:`~proute.geometry.geodesic.GeodesicIndex` with scipy's predecessor matrix.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.sparse.csgraph import shortest_path
+
+from proute.errors import InvalidOption, NoFeasibleStart, ProuteError
+from proute.geometry import Environment
+from proute.geometry.visibility import visible_mask
+from proute.tracking import DEFAULT_RULE, StepResult, TrackingContext, start_tracking, track_step
+
+__all__ = [
+    "STRATEGIES",
+    "Navigator",
+    "SimulationResult",
+    "simulate",
+    "simulation_svg",
+]
+
+FloatArray = NDArray[np.float64]
+
+STRATEGIES = ("random_waypoints", "greedy_escape", "worst_pair_shuttle", "scripted")
+
+#: Random starts tried before reporting that no feasible guard start exists.
+_START_TRIES = 200
+
+#: Uniform samples of P for the greedy intruder, and points per reflex-vertex ring.
+_GREEDY_SAMPLES = 400
+_RING_POINTS = 8
+
+
+# ------------------------------------------------------------------------ navigation
+class Navigator:
+    """Geodesic shortest paths between points of P (SPEC.md section 5), as polylines.
+
+    Parameters
+    ----------
+    env
+        The environment; uses its :class:`GeodesicIndex` (bitangent reflex graph).
+    """
+
+    def __init__(self, env: Environment) -> None:
+        self.env = env
+        self.geodesic = env.geodesic
+        if len(self.geodesic.reflex):
+            _, pred = shortest_path(
+                self.geodesic.graph, method="D", directed=False, return_predecessors=True
+            )
+        else:
+            pred = np.zeros((0, 0), dtype=np.int32)
+        self.predecessors = pred
+
+    def path(self, a: FloatArray, b: FloatArray) -> FloatArray:
+        """The shortest path from a to b inside P as an (m, 2) polyline (a first, b last)."""
+        g = self.geodesic
+        if float(np.hypot(*(b - a))) <= self.env.eps or g.sees(a, b):
+            return np.vstack([a, b])
+        pos_a, len_a = g.point_legs(a)
+        pos_b, len_b = g.point_legs(b)
+        if pos_a.size == 0 or pos_b.size == 0:
+            return np.vstack([a, a])  # unreachable (not expected in P): stay
+        via = len_a[:, None] + g.table[np.ix_(pos_a, pos_b)] + len_b[None, :]
+        k = int(np.argmin(via))
+        if not np.isfinite(via.flat[k]):
+            return np.vstack([a, a])
+        u, w = int(pos_a[k // via.shape[1]]), int(pos_b[k % via.shape[1]])
+        chain = [w]
+        while chain[-1] != u:
+            chain.append(int(self.predecessors[u, chain[-1]]))
+        return np.vstack([a, g.points[chain[::-1]], b])
+
+    def distances_from(self, x: FloatArray, legs_table: FloatArray, samples: FloatArray) -> Any:
+        """Geodesic distances from x to every sample (``legs_table``: reflex -> sample)."""
+        direct = np.hypot(*(samples - x).T)
+        seen = visible_mask(self.env, x, samples)
+        out = np.where(seen, direct, np.inf)
+        pos, lengths = self.geodesic.point_legs(x)
+        if pos.size:
+            out = np.minimum(out, (lengths[:, None] + legs_table[pos]).min(axis=0))
+        return out
+
+    def reflex_to_samples(self, samples: FloatArray) -> FloatArray:
+        """(r, S): geodesic distance from every reflex vertex (as a bend) to each sample."""
+        g = self.geodesic
+        r = len(g.reflex)
+        out = np.full((r, len(samples)), np.inf)
+        for s, point in enumerate(samples):
+            pos, lengths = g.point_legs(point)
+            if pos.size:
+                out[:, s] = (g.table[:, pos] + lengths[None, :]).min(axis=1)
+        return out
+
+
+def _advance(path: FloatArray, budget: float) -> tuple[FloatArray, FloatArray, float]:
+    """Move along a polyline by ``budget``: (new point, rest of the path, unused budget)."""
+    point = path[0]
+    for k in range(1, len(path)):
+        seg = float(np.hypot(*(path[k] - point)))
+        if seg >= budget:
+            frac = budget / seg if seg > 0 else 0.0
+            new = point + frac * (path[k] - point)
+            return new, np.vstack([new, path[k:]]), 0.0
+        budget -= seg
+        point = path[k]
+    return point, point[None, :].copy(), budget
+
+
+def random_point(env: Environment, rng: np.random.Generator) -> FloatArray:
+    """A uniform random point of P (rejection sampling in the bounding box)."""
+    x0, y0, x1, y1 = env.bounds
+    while True:
+        batch = np.column_stack([rng.uniform(x0, x1, 64), rng.uniform(y0, y1, 64)])
+        inside = env.contains_points(batch)
+        if inside.any():
+            return batch[int(np.argmax(inside))]
+
+
+# ------------------------------------------------------------------------ intruders
+class _Intruder:
+    """An intruder strategy: ``step(x, guard, budget) -> x'`` with |x' - x|_geo <= budget."""
+
+    def __init__(self, nav: Navigator, rng: np.random.Generator) -> None:
+        self.nav = nav
+        self.rng = rng
+        self.path: FloatArray | None = None
+
+    def start(self) -> FloatArray | None:
+        """A preferred start, or None for a random one."""
+        return None
+
+    def step(self, x: FloatArray, guard: FloatArray, budget: float) -> FloatArray:
+        raise NotImplementedError
+
+    def _follow(self, x: FloatArray, budget: float, goals: Any) -> FloatArray:
+        """Walk along the current path, asking ``goals()`` for the next goal when done."""
+        for _ in range(64):
+            if self.path is None or len(self.path) < 2:
+                goal = goals()
+                if goal is None:
+                    return x
+                self.path = self.nav.path(x, goal)
+            x, self.path, budget = _advance(self.path, budget)
+            if budget <= 0.0:
+                return x
+            self.path = None
+        return x
+
+
+class _RandomWaypoints(_Intruder):
+    def step(self, x: FloatArray, guard: FloatArray, budget: float) -> FloatArray:
+        return self._follow(x, budget, lambda: random_point(self.nav.env, self.rng))
+
+
+class _Scripted(_Intruder):
+    def __init__(self, nav: Navigator, rng: np.random.Generator, points: FloatArray) -> None:
+        super().__init__(nav, rng)
+        self.points = points
+        self.next_index = 1
+
+    def start(self) -> FloatArray | None:
+        return self.points[0]
+
+    def _goal(self) -> FloatArray | None:
+        if self.next_index >= len(self.points):
+            return None
+        goal = self.points[self.next_index]
+        self.next_index += 1
+        return goal
+
+    def step(self, x: FloatArray, guard: FloatArray, budget: float) -> FloatArray:
+        return self._follow(x, budget, self._goal)
+
+
+class _GreedyEscape(_Intruder):
+    def __init__(self, nav: Navigator, rng: np.random.Generator) -> None:
+        super().__init__(nav, rng)
+        env = nav.env
+        uniform = np.array([random_point(env, rng) for _ in range(_GREEDY_SAMPLES)])
+        rings = [uniform]
+        radius = 0.02 * env.diam
+        angles = np.linspace(0.0, 2 * math.pi, _RING_POINTS, endpoint=False)
+        circle = np.column_stack([np.cos(angles), np.sin(angles)])
+        for k in env.reflex_vertices:
+            ring = env.vertices[k] + radius * circle
+            rings.append(ring[env.contains_points(ring)])
+        self.samples = np.vstack(rings)
+        self.legs_table = nav.reflex_to_samples(self.samples)
+        self.wander: _RandomWaypoints = _RandomWaypoints(nav, rng)
+
+    def step(self, x: FloatArray, guard: FloatArray, budget: float) -> FloatArray:
+        hidden = ~visible_mask(self.nav.env, guard, self.samples)
+        if not hidden.any():
+            return self.wander.step(x, guard, budget)
+        self.wander.path = None
+        dist = self.nav.distances_from(x, self.legs_table, self.samples)
+        dist = np.where(hidden, dist, np.inf)
+        goal = self.samples[int(np.argmin(dist))]
+        self.path = self.nav.path(x, goal)
+        new, self.path, _ = _advance(self.path, budget)
+        return new
+
+
+class _WorstPairShuttle(_Intruder):
+    def __init__(self, nav: Navigator, rng: np.random.Generator, ctx: TrackingContext) -> None:
+        super().__init__(nav, rng)
+        self.ends = _worst_pair_points(ctx)
+        self.toward = 0
+        self.wander = _RandomWaypoints(nav, rng)
+
+    def start(self) -> FloatArray | None:
+        return None if self.ends is None else self.ends[0]
+
+    def _goal(self) -> FloatArray:
+        assert self.ends is not None
+        self.toward = 1 - self.toward
+        return self.ends[self.toward]
+
+    def step(self, x: FloatArray, guard: FloatArray, budget: float) -> FloatArray:
+        if self.ends is None:
+            return self.wander.step(x, guard, budget)
+        return self._follow(x, budget, self._goal)
+
+
+def worst_pair(ctx: TrackingContext) -> int | None:
+    """Index into ``ctx.pairs`` of the pair with the largest L_ij / D_ij (SPEC.md 7)."""
+    geodesic = ctx.env.geodesic
+    best, best_ratio = None, -1.0
+    for q, pair in enumerate(ctx.pairs):
+        regions = [[ctx.pockets[m] for m in ids] for ids in pair.regions]
+        distance = geodesic.region_distance(regions[0], regions[1])
+        ratio = math.inf if distance <= ctx.env.eps else pair.length / distance
+        if ratio > best_ratio:
+            best, best_ratio = q, ratio
+    return best
+
+
+def _worst_pair_points(ctx: TrackingContext) -> tuple[FloatArray, FloatArray] | None:
+    """Points just inside R'_ij(p_i) and R'_ij(p_j) of the worst pair, nearly realising D_ij."""
+    q = worst_pair(ctx)
+    if q is None:
+        return None
+    env = ctx.env
+    pair = ctx.pairs[q]
+    samples = [_chord_samples(ctx, ids) for ids in pair.regions]
+    wanted_j = list(pair.regions[1])
+    d_to_j = [min(ctx.pocket_distances(a, wanted_j)[m] for m in wanted_j) for a in samples[0][0]]
+    k = int(np.argmin(d_to_j))
+    a, pocket_a = samples[0][0][k], samples[0][1][k]
+    geodesic = env.geodesic
+    d_b = [geodesic.point_distance(a, b) for b in samples[1][0]]
+    k_b = int(np.argmin(d_b))
+    b, pocket_b = samples[1][0][k_b], samples[1][1][k_b]
+    return _nudge_inside(ctx, a, pocket_a), _nudge_inside(ctx, b, pocket_b)
+
+
+def _chord_samples(ctx: TrackingContext, ids: Sequence[int]) -> tuple[FloatArray, list[int]]:
+    points, owners = [], []
+    for m in ids:
+        chord = ctx.pockets[m].chord
+        for t in np.linspace(0.0, 1.0, 17):
+            points.append((1 - t) * chord[0] + t * chord[1])
+            owners.append(m)
+    return np.array(points), owners
+
+
+def _nudge_inside(ctx: TrackingContext, point: FloatArray, pocket_id: int) -> FloatArray:
+    """A point of P strictly inside the pocket near ``point`` (falls back to ``point``)."""
+    env = ctx.env
+    chord = ctx.pockets[pocket_id].chord
+    d = chord[1] - chord[0]
+    normal = np.array([-d[1], d[0]]) / max(float(np.hypot(*d)), env.eps)
+    ring = ctx.pockets[pocket_id].ring
+    from proute.geometry.predicates import points_in_polygon
+
+    for scale in (1e-3, 1e-4, 1e-5):
+        for sign in (1.0, -1.0):
+            cand = point + sign * scale * env.diam * normal
+            inside = points_in_polygon(cand[None, :], ring, np.roll(ring, -1, axis=0), 0.0)
+            if inside[0] and env.contains_point(cand):
+                return cand
+    return point
+
+
+def _make_intruder(
+    strategy: str,
+    nav: Navigator,
+    rng: np.random.Generator,
+    ctx: TrackingContext,
+    script: Any,
+) -> _Intruder:
+    if strategy == "random_waypoints":
+        return _RandomWaypoints(nav, rng)
+    if strategy == "greedy_escape":
+        return _GreedyEscape(nav, rng)
+    if strategy == "worst_pair_shuttle":
+        return _WorstPairShuttle(nav, rng, ctx)
+    if strategy == "scripted":
+        if script is None:
+            raise InvalidOption("strategy 'scripted' needs script=[[x, y], ...]")
+        points = np.asarray(script, dtype=float).reshape(-1, 2)
+        if len(points) == 0 or not np.isfinite(points).all():
+            raise InvalidOption("script must be a non-empty list of finite [x, y] points")
+        outside = np.nonzero(~nav.env.contains_points(points))[0]
+        if outside.size:
+            raise InvalidOption(
+                f"script point {int(outside[0])} {points[outside[0]].tolist()} is not in P"
+            )
+        return _Scripted(nav, rng, points)
+    raise InvalidOption(f"unknown intruder strategy {strategy!r}; choose from {list(STRATEGIES)}")
+
+
+# ------------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class SimulationResult:
+    """Metrics of one simulation (SPEC.md section 10).
+
+    Attributes
+    ----------
+    strategy, steps, dt
+        The run's intruder strategy, number of steps and time step.
+    guard_speed
+        The cap v_g used (``math.inf`` when unbounded).
+    v_prime
+        The plan's v'.
+    los_fraction
+        Fraction of the steps (after each move) with line of sight.
+    first_loss
+        ``{"step", "guard", "intruder"}`` of the first step without LOS, or None.
+    max_guard_speed
+        Largest tree distance per time the guard used.
+    off_route
+        Steps where the guard was farther than tolerance from the route (must be 0).
+    speed_cap_violations
+        Steps where the guard moved more than v_g dt (must be 0).
+    intruder_violations
+        Steps where the intruder left P or moved more than v_I dt (must be 0).
+    step_us
+        (p50, p99) of the wall time of :func:`track_step` in microseconds.
+    guard_path, intruder_path
+        (steps + 1, 2) trajectories (start included).
+    """
+
+    strategy: str
+    steps: int
+    dt: float
+    guard_speed: float
+    v_prime: float
+    los_fraction: float
+    first_loss: dict[str, Any] | None
+    max_guard_speed: float
+    off_route: int
+    speed_cap_violations: int
+    intruder_violations: int
+    step_us: tuple[float, float]
+    guard_path: FloatArray = field(repr=False)
+    intruder_path: FloatArray = field(repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The metrics as JSON (trajectories left out; infinities as null)."""
+        return {
+            "strategy": self.strategy,
+            "steps": self.steps,
+            "dt": self.dt,
+            "guard_speed": None if math.isinf(self.guard_speed) else self.guard_speed,
+            "v_prime": None if math.isinf(self.v_prime) else self.v_prime,
+            "los_fraction": self.los_fraction,
+            "first_loss": self.first_loss,
+            "max_guard_speed": self.max_guard_speed,
+            "off_route": self.off_route,
+            "speed_cap_violations": self.speed_cap_violations,
+            "intruder_violations": self.intruder_violations,
+            "step_us": {"p50": self.step_us[0], "p99": self.step_us[1]},
+        }
+
+
+def _route_distance(ctx: TrackingContext, point: FloatArray) -> float:
+    route = ctx.route
+    if len(route.edges) == 0:
+        return float(np.hypot(*(route.vertices[0] - point)))
+    p = route.vertices[route.edges[:, 0]]
+    q = route.vertices[route.edges[:, 1]]
+    d = q - p
+    len2 = np.einsum("ij,ij->i", d, d)
+    t = np.clip(np.einsum("ij,ij->i", point - p, d) / np.where(len2 > 0, len2, 1.0), 0.0, 1.0)
+    return float(np.hypot(*(p + t[:, None] * d - point).T).min())
+
+
+def _first_start(
+    ctx: TrackingContext, intruder: _Intruder, rng: np.random.Generator, guard_speed: Any
+) -> StepResult:
+    preferred = intruder.start()
+    if preferred is not None:
+        try:
+            return start_tracking(ctx, preferred, guard_speed=guard_speed)
+        except NoFeasibleStart:
+            if isinstance(intruder, _Scripted):
+                raise
+    last: ProuteError | None = None
+    for _ in range(_START_TRIES):
+        try:
+            return start_tracking(ctx, random_point(ctx.env, rng), guard_speed=guard_speed)
+        except NoFeasibleStart as exc:
+            last = exc
+    raise NoFeasibleStart(
+        f"no feasible guard start in {_START_TRIES} random intruder starts; last: {last}",
+        constraint="reachability",
+    )
+
+
+def simulate(
+    plan_or_ctx: Any,
+    intruder: str,
+    *,
+    guard_speed: float | None = None,
+    dt: float = 0.05,
+    steps: int = 2000,
+    seed: int | np.random.Generator | None = None,
+    script: Any = None,
+    rule: str | None = None,
+) -> SimulationResult:
+    """Run an intruder strategy against Algorithms 3 and 4 (SPEC.md section 10).
+
+    Parameters
+    ----------
+    plan_or_ctx
+        A :class:`~proute.pipeline.Plan`, a :class:`~proute.tracking.TrackingContext` or
+        a plan document (dict).
+    intruder
+        One of :data:`STRATEGIES`.
+    guard_speed
+        v_g; None means v'.
+    dt
+        Time step (> 0).
+    steps
+        Number of steps (>= 1).
+    seed
+        Seed or Generator for the intruder (and its random start).
+    script
+        Points for ``"scripted"``: the start, then waypoints.
+    rule
+        Algorithm 4's selection rule (:func:`proute.tracking.track_step`); None = default.
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    InvalidOption
+        Unknown strategy or bad numbers.
+    NoFeasibleStart
+        When Algorithm 3 finds no start (for a scripted start, or after many random ones).
+    """
+    ctx = _as_context(plan_or_ctx)
+    if not (math.isfinite(dt) and dt > 0):
+        raise InvalidOption(f"dt must be positive, got {dt}", field="dt")
+    if int(steps) < 1:
+        raise InvalidOption(f"steps must be >= 1, got {steps}", field="steps")
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    nav = Navigator(ctx.env)
+    agent = _make_intruder(intruder, nav, rng, ctx, script)
+    result = _first_start(ctx, agent, rng, guard_speed)
+    cap = ctx.v_prime if guard_speed is None else float(guard_speed)
+    budget = ctx.intruder_speed * dt
+    tol = 1e3 * ctx.env.eps
+    x = np.asarray(result.state["intruder"], dtype=float)
+    guard = np.asarray(result.guard)
+    guards, intruders = [guard], [x]
+    visible_steps, max_speed = 0, 0.0
+    off_route = cap_violations = intruder_violations = 0
+    first_loss: dict[str, Any] | None = None
+    times = np.zeros(int(steps))
+    state = result.state
+    for k in range(int(steps)):
+        x_new = agent.step(x, guard, budget)
+        if not ctx.env.contains_point(x_new) or float(np.hypot(*(x_new - x))) > budget + tol:
+            intruder_violations += 1
+        t0 = time.perf_counter_ns()
+        result = track_step(
+            ctx, state, x_new, dt=dt, guard_speed=guard_speed, rule=rule or DEFAULT_RULE
+        )
+        times[k] = (time.perf_counter_ns() - t0) / 1e3
+        new_guard = np.asarray(result.guard)
+        speed = result.moved / dt
+        max_speed = max(max_speed, speed)
+        euclid = float(np.hypot(*(new_guard - guard)))
+        if math.isfinite(cap) and max(result.moved, euclid) > cap * dt * (1 + 1e-9) + tol:
+            cap_violations += 1
+        if _route_distance(ctx, new_guard) > tol:
+            off_route += 1
+        if result.visible:
+            visible_steps += 1
+        elif first_loss is None:
+            first_loss = {"step": k + 1, "guard": new_guard.tolist(), "intruder": x_new.tolist()}
+        state, x, guard = result.state, x_new, new_guard
+        guards.append(guard)
+        intruders.append(x)
+    return SimulationResult(
+        strategy=intruder,
+        steps=int(steps),
+        dt=float(dt),
+        guard_speed=cap,
+        v_prime=ctx.v_prime,
+        los_fraction=visible_steps / int(steps),
+        first_loss=first_loss,
+        max_guard_speed=max_speed,
+        off_route=off_route,
+        speed_cap_violations=cap_violations,
+        intruder_violations=intruder_violations,
+        step_us=(float(np.percentile(times, 50)), float(np.percentile(times, 99))),
+        guard_path=np.array(guards),
+        intruder_path=np.array(intruders),
+    )
+
+
+def _as_context(plan_or_ctx: Any) -> TrackingContext:
+    if isinstance(plan_or_ctx, TrackingContext):
+        return plan_or_ctx
+    if isinstance(plan_or_ctx, dict):
+        return TrackingContext.from_document(plan_or_ctx)
+    return TrackingContext.from_plan(plan_or_ctx)
+
+
+# ------------------------------------------------------------------------------ SVG
+def simulation_svg(ctx: TrackingContext, result: SimulationResult, *, size: int = 600) -> str:
+    """A plain-SVG picture: polygon, route, both trajectories and the first loss."""
+    env = ctx.env
+    x0, y0, x1, y1 = env.bounds
+    span = max(x1 - x0, y1 - y0) or 1.0
+    pad = 0.03 * span
+    scale = size / (span + 2 * pad)
+
+    def xy(p: Any) -> str:
+        return f"{(p[0] - x0 + pad) * scale:.2f},{(y1 - p[1] + pad) * scale:.2f}"
+
+    def polyline(points: Any, style: str) -> str:
+        return f'<polyline points="{" ".join(xy(p) for p in points)}" {style}/>'
+
+    parts = [
+        f'<svg xmlns="http://www.w3.org/2000/svg" width="{size}" height="{size}" '
+        f'viewBox="0 0 {size} {size}">',
+        f'<polygon points="{" ".join(xy(p) for p in env.vertices)}" '
+        'fill="#f4f4f4" stroke="#333" stroke-width="1.5"/>',
+    ]
+    for a, b in ctx.route.edges.tolist():
+        parts.append(
+            polyline(
+                [ctx.route.vertices[a], ctx.route.vertices[b]],
+                'stroke="#2a7" stroke-width="3" fill="none"',
+            )
+        )
+    parts.append(polyline(result.intruder_path, 'stroke="#c33" stroke-width="1" fill="none"'))
+    parts.append(polyline(result.guard_path, 'stroke="#36c" stroke-width="1.5" fill="none"'))
+    if result.first_loss is not None:
+        g, i = result.first_loss["guard"], result.first_loss["intruder"]
+        parts.append(polyline([g, i], 'stroke="#000" stroke-dasharray="4,3" fill="none"'))
+        for p, colour in ((g, "#36c"), (i, "#c33")):
+            cx, cy = xy(p).split(",")
+            parts.append(f'<circle cx="{cx}" cy="{cy}" r="5" fill="{colour}" stroke="#000"/>')
+        parts.append(
+            f'<text x="8" y="18" font-family="sans-serif" font-size="13">first loss at step '
+            f"{result.first_loss['step']}</text>"
+        )
+    parts.append("</svg>")
+    return "\n".join(parts) + "\n"

@@ -1,0 +1,1199 @@
+"""Tracking on a p-route: Algorithms 3 and 4 and the guard's motion (SPEC.md section 10).
+
+A :class:`TrackingContext` holds everything a step needs, computed once per plan: the
+pair paths gamma_ij (SPEC.md section 6) with their arc-length coordinates, the regions
+R'_ij(p_i), R'_ij(p_j) (section 4) as ids into a table of unique pockets, the per-pocket
+geodesic vectors of section 5, and which pair paths pass through every tree edge and
+vertex. A step then costs one reflex-leg query from the intruder's position plus a few
+batched line-of-sight tests, independent of the number of pairs.
+
+The tracking *state* is a small JSON value (guard edge and parameter, the previous
+intruder position, the active pair, a fingerprint of the plan, the step count), so the
+HTTP service can stay stateless; :func:`track_step` validates any state it receives.
+
+Decisions where the paper (Algorithm 4) is ambiguous
+----------------------------------------------------
+Let rho = v'/v_I and, for an end e of a pair (i, j), d_e(x) = d(x, R'_ij(p_e)).
+
+1. *Candidate pairs.* Only pairs that can break line of sight take part: both regions
+   non-empty and L_ij > 0 (SPEC.md section 7 gives the others v'_ij = 0). The candidates
+   of a step are the pair paths through the guard's position: through the interior of its
+   edge, or, when the guard is at a tree vertex (within ``eps``; e.g. a branching
+   vertex), through that vertex, whichever edge the state names.
+2. *Selection* (``rule``). ``"paper"``: an end e is approached when d_e(x_I(t)) -
+   d_e(x_I(t+)) > eps; the active (pair, end) is the one with the largest decrease
+   ("fastest approach"); ties go to the smaller d_e(x_I(t+)), then to the lower (pair
+   index, end). ``"urgent"`` (the default, ours): the (pair, end) with the least slack
+   rho d_e(x_I(t+)) - d_tree(x_g, p_e), ties to the faster approach. Why: with the
+   paper's rule the target jumps when the active pair switches, the guard lags behind
+   it, and once the intruder is inside R'_ij(p_i) (d = 0, no longer "approaching") a
+   faster approach to another region takes over, so the guard never goes to p_i; on
+   the comb scene (seed 1, random waypoints, seed 3) LOS is lost at v_g = v' at step 93
+   at the reflex vertex (3, 2). The urgent rule follows the endangered constraint and
+   kept LOS at v_g = v' in every benchmark run (bench/track.py).
+3. *No approached region* (``"paper"`` only). The previous active (pair, end) is kept
+   if its path still passes through the guard (the guard keeps converging to its
+   target, which moves with the intruder); otherwise the guard holds its position (every constraint
+   d_tree(x_g, p_e) <= rho d_e that held still holds, as no distance decreased).
+4. *Target beyond the path's end.* The target is at tree distance
+   min(rho d_e(x_I(t+)), L_ij) from p_e: clamped to the far end of gamma_ij.
+5. *v' unbounded* (rho = inf): the formula is kept, with inf * 0 = 0: the target is p_e
+   while the intruder is inside R'_ij(p_e), else the far end; the default guard speed
+   is unbounded too (the guard jumps to the target). *v' = 0*: no pair is a candidate,
+   the guard never moves (Algorithm 3's start sees all of P that matters).
+6. *Motion.* The guard moves along gamma_ij (a tree path through its position) toward
+   the target by at most v_g dt of tree distance; ``reached`` means it is within
+   ``eps`` of the target after the move.
+
+Algorithm 3 (start) decisions
+-----------------------------
+The paper's condition (SPEC.md section 10) is d_tree(x_g, p_e) <= rho d_e(x_I(0)) for
+*every* candidate pair and both ends. On many real plans (e.g. agplib randsimple-20-1 and
+officelike simple_40_1, seed 1) no route point meets all of them for any intruder start:
+the tree balls of two far-apart representatives with nearby regions do not meet, so a
+start that insists on the paper's condition answers "no feasible start" always. We
+therefore try three rules in order and report the one used as ``start_rule`` of the
+:class:`StepResult` (and in its ``to_dict()``, an extra key the API allows):
+
+1. ``"strict"`` (the paper): every candidate pair, both ends. Among the feasible route
+   points that see x_I(0) we take the one with the largest slack
+   min_e (rho d_e - d_tree(x_g, p_e)) (evaluated on a fine grid of every feasible
+   interval plus its ends), then the one nearest to x_I(0).
+2. ``"relaxed_pairs"`` (ours), when no point meets rule 1: only the pairs whose path
+   gamma_ij passes through x_g must satisfy the constraint -- the pairs Algorithm 4 can
+   make active at x_g (the candidates of decision 1: the pair paths through the edge's
+   interior, or through the vertex when x_g is within eps of one). x_g must still see
+   x_I(0). The choice among feasible points is as in rule 1, the slack taken over those
+   pairs only (the exact maximiser of that slack on each visible piece is tried too).
+3. ``"best_slack"`` (ours), when rule 2 also fails: the route point that sees x_I(0)
+   with the largest minimum slack over the pairs through it (negative: some constraint
+   is violated, as little as the grid finds), then the nearest.
+
+Only when no route point sees x_I(0) does :func:`start_tracking` raise
+:class:`NoFeasibleStart` (``constraint="visibility"``). ``start_tracking(...,
+strict=True)`` keeps the paper's behaviour (rule 1 only, raising with the failing
+constraint, ``"reachability"`` or ``"visibility"``). Rules 2 and 3 give up the paper's
+guarantee for the pairs not through x_g: the simulator measures what that costs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+from collections import OrderedDict
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import shortest_path
+
+from proute.errors import InvalidOption, InvalidState, NoFeasibleStart, OutsidePolygon
+from proute.geometry import Environment, Pocket
+from proute.geometry.batch import segments_in_polygon
+from proute.route import Representative, Route
+
+if TYPE_CHECKING:
+    from proute.pipeline import Plan
+
+__all__ = [
+    "START_RULES",
+    "STATE_VERSION",
+    "PairPath",
+    "StepResult",
+    "TrackingContext",
+    "start_tracking",
+    "track_step",
+]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: The (pair, end) selection rule of Algorithm 4 used by default (module docstring).
+DEFAULT_RULE = "urgent"
+
+#: Version of the state layout; a state with another version is refused.
+STATE_VERSION = 1
+
+#: Relative slack on the intruder's speed when checking a received state (float noise).
+_JUMP_SLACK = 1e-6
+
+#: Grid points per feasible interval tried by Algorithm 3 (besides its ends).
+_START_GRID = 16
+
+#: Algorithm 3's rules, in the order tried (module docstring).
+START_RULES = ("strict", "relaxed_pairs", "best_slack")
+
+#: Intruder positions whose region distances are kept (x(t) of a step is x(t+) of the last).
+_DISTANCE_CACHE = 64
+
+_STATE_KEYS = frozenset({"version", "fingerprint", "edge", "t", "intruder", "active", "step"})
+
+
+# ------------------------------------------------------------------------ context
+@dataclass(frozen=True, eq=False)
+class PairPath:
+    """A pair path gamma_ij with its regions, in arc-length coordinates (SPEC.md 6-7).
+
+    Attributes
+    ----------
+    i, j
+        Indices into the route's representatives (i < j), as in the plan's pair table.
+    vertices
+        Tree vertices of gamma_ij from p_i to p_j.
+    cum
+        Tree distance from p_i of every vertex of ``vertices``; ``cum[-1]`` = L_ij.
+    regions
+        ``(pocket ids of R'_ij(p_i), pocket ids of R'_ij(p_j))`` into
+        :attr:`TrackingContext.pockets`.
+    """
+
+    i: int
+    j: int
+    vertices: tuple[int, ...]
+    cum: FloatArray
+    regions: tuple[tuple[int, ...], tuple[int, ...]]
+
+    @property
+    def length(self) -> float:
+        """L_ij."""
+        return float(self.cum[-1])
+
+
+@dataclass(eq=False)
+class TrackingContext:
+    """Per-plan precomputation for Algorithms 3 and 4 (SPEC.md section 10).
+
+    Build it with :meth:`from_plan` or :meth:`from_document`; it is immutable apart from
+    a small cache of region distances per intruder position.
+
+    Attributes
+    ----------
+    env, route
+        The environment and the final route.
+    v_prime
+        The plan's v' (``math.inf`` when unbounded).
+    intruder_speed
+        v_I.
+    pairs
+        The candidate pairs (both regions non-empty and L_ij > 0).
+    pockets
+        Unique pockets of all regions.
+    fingerprint
+        Hash of polygon, route, v' and v_I; a state carries it.
+    """
+
+    env: Environment
+    route: Route
+    v_prime: float
+    intruder_speed: float
+    pairs: tuple[PairPath, ...]
+    pockets: tuple[Pocket, ...]
+    fingerprint: str
+    edge_pairs: tuple[tuple[int, ...], ...] = field(repr=False)
+    vertex_pairs: tuple[tuple[int, ...], ...] = field(repr=False)
+    path_index: tuple[dict[int, int], ...] = field(repr=False)
+    tree_distance: FloatArray = field(repr=False)
+    _reach: FloatArray = field(repr=False)
+    _pocket_shapes: NDArray[np.object_] = field(repr=False)
+    _edge_of: dict[tuple[int, int], int] = field(repr=False)
+    _cache: OrderedDict[bytes, FloatArray] = field(default_factory=OrderedDict, repr=False)
+
+    # ------------------------------------------------------------- constructors
+    @classmethod
+    def from_plan(cls, plan: Plan) -> TrackingContext:
+        """The context of a :class:`~proute.pipeline.Plan` (its final route and v')."""
+        return cls.build(plan.env, plan.route, plan.v_prime, plan.intruder_speed)
+
+    @classmethod
+    def from_document(cls, doc: Mapping[str, Any]) -> TrackingContext:
+        """Rebuild the context from a stored plan document (API.md, POST /plan).
+
+        Reads ``polygon``, ``route`` (vertices, edges, representatives),
+        ``essential_cuts[k].vertex`` (coverage points), ``speeds.v_prime`` (null =
+        unbounded) and ``intruder_speed`` (1.0, SPEC.md's default, when absent). The
+        geometry (regions, distances) is recomputed deterministically.
+
+        Raises
+        ------
+        InvalidState
+            If the document lacks a field or has a malformed one.
+        """
+        try:
+            env = Environment(doc["polygon"])
+            route_doc = doc["route"]
+            coverage = {
+                int(c["id"]): int(c["vertex"])
+                for c in doc.get("essential_cuts", [])
+                if c.get("vertex") is not None
+            }
+            reps = tuple(
+                Representative(
+                    int(r["reflex_vertex"]),
+                    int(r["vertex"]),
+                    None if r.get("cut") is None else int(r["cut"]),
+                )
+                for r in route_doc["representatives"]
+            )
+            route = Route(
+                np.asarray(route_doc["vertices"], dtype=float).reshape(-1, 2),
+                np.asarray(route_doc["edges"], dtype=np.int64).reshape(-1, 2),
+                coverage,
+                reps,
+            )
+            v_doc = doc["speeds"]["v_prime"]
+            v_prime = math.inf if v_doc is None else float(v_doc)
+            intruder_speed = float(doc.get("intruder_speed", 1.0))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InvalidState(f"malformed plan document: {exc!r}") from exc
+        return cls.build(env, route, v_prime, intruder_speed)
+
+    @classmethod
+    def build(
+        cls, env: Environment, route: Route, v_prime: float, intruder_speed: float
+    ) -> TrackingContext:
+        """Precompute pair paths, regions and distance vectors (SPEC.md sections 4-7)."""
+        if not (math.isfinite(intruder_speed) and intruder_speed > 0):
+            raise InvalidOption(f"intruder_speed must be positive, got {intruder_speed}")
+        if math.isnan(v_prime) or v_prime < 0:
+            raise InvalidOption(f"v_prime must be >= 0 or inf, got {v_prime}")
+        n_vertices, n_edges = route.n_vertices, len(route.edges)
+        reps = route.representatives
+        index = route.index
+        pocket_ids: dict[bytes, int] = {}
+        pockets: list[Pocket] = []
+        pairs: list[PairPath] = []
+        cache = _region_cache(env, route)
+        for i in range(len(reps)):
+            for j in range(i + 1, len(reps)):
+                if reps[i].reflex_vertex == reps[j].reflex_vertex:
+                    continue
+                if index.path_length(reps[i].vertex, reps[j].vertex) <= env.eps:
+                    continue  # v'_ij = 0 (SPEC.md section 7)
+                region_i, region_j, path = _pair_regions(env, route, i, j, cache)
+                if not region_i or not region_j:
+                    continue  # an empty region: that vertex cannot break LOS here
+                ids = tuple(
+                    tuple(_pocket_id(p, pocket_ids, pockets) for p in region)
+                    for region in (region_i, region_j)
+                )
+                steps = np.diff(route.vertices[np.asarray(path)], axis=0)
+                cum = np.concatenate(([0.0], np.cumsum(np.hypot(steps[:, 0], steps[:, 1]))))
+                pairs.append(PairPath(i, j, tuple(path), cum, (ids[0], ids[1])))
+        edge_of = {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(route.edges.tolist())}
+        edge_lists: list[list[int]] = [[] for _ in range(n_edges)]
+        vertex_lists: list[list[int]] = [[] for _ in range(n_vertices)]
+        path_index: list[dict[int, int]] = []
+        for q, pair in enumerate(pairs):
+            path_index.append({v: k for k, v in enumerate(pair.vertices)})
+            for v in pair.vertices:
+                vertex_lists[v].append(q)
+            for a, b in itertools.pairwise(pair.vertices):
+                edge_lists[edge_of[(min(a, b), max(a, b))]].append(q)
+        geodesic = env.geodesic
+        r = len(geodesic.reflex)
+        reach = np.full((len(pockets), r), np.inf)
+        for m, pocket in enumerate(pockets):
+            if r:
+                reach[m] = geodesic.chord_distances(pocket.chord).reach
+        shapes = np.array(
+            [shapely.Polygon(p.ring).buffer(env.eps, join_style="mitre") for p in pockets]
+            + [shapely.Point()],
+            dtype=object,
+        )[: len(pockets)]
+        shapely.prepare(shapes)
+        return cls(
+            env=env,
+            route=route,
+            v_prime=float(v_prime),
+            intruder_speed=float(intruder_speed),
+            pairs=tuple(pairs),
+            pockets=tuple(pockets),
+            fingerprint=plan_fingerprint(env, route, v_prime, intruder_speed),
+            edge_pairs=tuple(tuple(x) for x in edge_lists),
+            vertex_pairs=tuple(tuple(x) for x in vertex_lists),
+            path_index=tuple(path_index),
+            tree_distance=_tree_distances(route),
+            _reach=reach,
+            _pocket_shapes=shapes,
+            _edge_of=edge_of,
+        )
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def rho(self) -> float:
+        """v'/v_I (``math.inf`` when v' is unbounded)."""
+        return self.v_prime / self.intruder_speed
+
+    def sees(self, a: Any, b: Any) -> bool:
+        """Line of sight (SPEC.md section 0) with the geodesic index's batched predicate.
+
+        It tests [a, b] against P grown by eps (:mod:`proute.geometry.batch`): the same
+        answer as :meth:`Environment.segment_in_polygon` except for segments that leave P
+        by about eps, at a twentieth of the cost (a step's budget is under a millisecond).
+        """
+        return self.env.geodesic.sees(a, b)
+
+    def contains(self, x: FloatArray) -> bool:
+        """Closed point-in-P within eps (the grown polygon of :meth:`sees`)."""
+        return bool(shapely.intersects_xy(self.env.geodesic.grown, float(x[0]), float(x[1])))
+
+    def point(self, edge: int | None, t: float) -> FloatArray:
+        """The route point at parameter t of an edge (vertex 0 for an edgeless route)."""
+        if edge is None:
+            return self.route.vertices[0].copy()
+        a, b = self.route.edges[edge]
+        return (1.0 - t) * self.route.vertices[a] + t * self.route.vertices[b]
+
+    def pocket_distances(self, x: Any, wanted: Sequence[int] | None = None) -> FloatArray:
+        """d(x, pocket) for the unique pockets (SPEC.md section 5), ``nan`` where not asked.
+
+        Exact as :meth:`GeodesicIndex.point_to_pocket`, batched: 0 inside the closed
+        pocket, else the shortest of the visible straight legs to the chord's ends and
+        foot and of |x - u| + R_c(u) over the reflex first bends u of x.
+        """
+        x = np.asarray(x, dtype=float).reshape(2)
+        key = x.tobytes()
+        cached = self._cache.get(key)
+        if cached is None:
+            cached = np.full(len(self.pockets), np.nan)
+            self._cache[key] = cached
+            if len(self._cache) > _DISTANCE_CACHE:
+                self._cache.popitem(last=False)
+        ids = np.arange(len(self.pockets)) if wanted is None else np.asarray(wanted, dtype=int)
+        ids = ids[np.isnan(cached[ids])]
+        if ids.size:
+            cached[ids] = self._compute_distances(x, ids)
+        return cached
+
+    def _compute_distances(self, x: FloatArray, ids: IntArray) -> FloatArray:
+        env = self.env
+        geodesic = env.geodesic
+        inside = self._inside_pockets(x, ids)
+        out = np.zeros(len(ids))
+        todo = np.nonzero(~inside)[0]
+        if todo.size == 0:
+            return out
+        chords = np.stack([self.pockets[m].chord for m in ids[todo]])  # (q, 2, 2)
+        feet = _project_many(x, chords)
+        targets = np.concatenate([feet, chords[:, 0], chords[:, 1]])
+        lengths = np.hypot(*(targets - x).T)
+        visible = segments_in_polygon(geodesic.grown, x, targets)
+        legs = np.where(visible, lengths, np.inf).reshape(3, -1).min(axis=0)
+        positions, leg_lengths = geodesic.point_legs(x)
+        if positions.size:
+            via = (leg_lengths[None, :] + self._reach[np.ix_(ids[todo], positions)]).min(axis=1)
+            legs = np.minimum(legs, via)
+        out[todo] = legs
+        return out
+
+    def _inside_pockets(self, x: FloatArray, ids: IntArray) -> NDArray[np.bool_]:
+        """Closed point-in-pocket (within eps) for some pockets, one vectorised call."""
+        return np.asarray(
+            shapely.intersects_xy(self._pocket_shapes[ids], float(x[0]), float(x[1])), dtype=bool
+        )
+
+    def region_distance(self, pair: int, end: int, distances: FloatArray) -> float:
+        """d(x, R'_ij(p_e)) for ``end`` 0 (p_i) or 1 (p_j), from :meth:`pocket_distances`."""
+        return float(min(distances[m] for m in self.pairs[pair].regions[end]))
+
+    def pockets_of(self, pair_ids: Sequence[int]) -> list[int]:
+        """The unique pocket ids of the regions of some pairs."""
+        out: set[int] = set()
+        for q in pair_ids:
+            for region in self.pairs[q].regions:
+                out.update(region)
+        return sorted(out)
+
+
+def plan_fingerprint(env: Environment, route: Route, v_prime: float, intruder_speed: float) -> str:
+    """Hash of polygon, route (with representatives), v' and v_I (16 hex digits)."""
+    payload = {
+        "polygon": env.vertices.tolist(),
+        "vertices": route.vertices.tolist(),
+        "edges": route.edges.tolist(),
+        "representatives": [[r.reflex_vertex, r.vertex] for r in route.representatives],
+        "v_prime": None if math.isinf(v_prime) else float(v_prime),
+        "intruder_speed": float(intruder_speed),
+    }
+    text = json.dumps(payload, separators=(",", ":"), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _region_cache(env: Environment, route: Route) -> Any:
+    """The speeds module's per-(reflex vertex, edge) shadow cache, shared by all pairs."""
+    from proute.speeds import _EdgeShadows
+
+    return _EdgeShadows(env, route)
+
+
+def _pair_regions(
+    env: Environment, route: Route, i: int, j: int, cache: Any
+) -> tuple[list[Pocket], list[Pocket], list[int]]:
+    """R'_ij(p_i), R'_ij(p_j) as pocket lists and gamma_ij, via :func:`speeds.pair_regions`."""
+    from proute.speeds import pair_regions
+
+    union_i, union_j, path = pair_regions(env, route, i, j, _cache=cache)
+    return _pockets_of_union(union_i), _pockets_of_union(union_j), list(path)
+
+
+def _pockets_of_union(union: Any) -> list[Pocket]:
+    pockets = getattr(union, "pockets", None)
+    if pockets is None:
+        pockets = (union.u_side, union.w_side)
+    return [p for p in pockets if p is not None]
+
+
+def _pocket_id(pocket: Pocket, ids: dict[bytes, int], pockets: list[Pocket]) -> int:
+    key = np.array([pocket.start, pocket.end]).tobytes() + np.asarray(pocket.chord).tobytes()
+    found = ids.get(key)
+    if found is None:
+        found = len(pockets)
+        ids[key] = found
+        pockets.append(pocket)
+    return found
+
+
+def _tree_distances(route: Route) -> FloatArray:
+    """(N, N) tree distances between route vertices (N is small after simplification)."""
+    n = route.n_vertices
+    if len(route.edges) == 0:
+        return np.zeros((n, n))
+    e = route.edges
+    graph = coo_matrix((route.edge_lengths, (e[:, 0], e[:, 1])), shape=(n, n)).tocsr()
+    return shortest_path(graph, method="D", directed=False)
+
+
+def _project_many(x: FloatArray, chords: FloatArray) -> FloatArray:
+    """Nearest point of every chord to x."""
+    p, q = chords[:, 0], chords[:, 1]
+    d = q - p
+    len2 = np.einsum("ij,ij->i", d, d)
+    t = np.clip(np.einsum("ij,ij->i", x - p, d) / np.where(len2 > 0, len2, 1.0), 0.0, 1.0)
+    return p + t[:, None] * d
+
+
+# ------------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class StepResult:
+    """One tracking step (SPEC.md section 10; API.md POST /track).
+
+    Attributes
+    ----------
+    guard
+        x_g after the step.
+    visible
+        Whether x_g sees the intruder (the LOS predicate of SPEC.md section 0).
+    target
+        The target x_g(t+) of Algorithm 4 (for a start: x_g(0)).
+    reached
+        Whether the guard is at the target after the move.
+    active_pair
+        (i, j) of the pair whose path the guard follows, or None.
+    state
+        The next state (JSON-serialisable).
+    moved
+        Tree distance travelled this step.
+    start_rule
+        For a start (Algorithm 3): which rule placed the guard, one of
+        :data:`START_RULES` (module docstring); None for a step.
+    """
+
+    guard: tuple[float, float]
+    visible: bool
+    target: tuple[float, float]
+    reached: bool
+    active_pair: tuple[int, int] | None
+    state: dict[str, Any]
+    moved: float = 0.0
+    start_rule: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The POST /track response body (API.md); a start adds ``start_rule``."""
+        out = {
+            "guard": list(self.guard),
+            "visible": self.visible,
+            "target": list(self.target),
+            "reached": self.reached,
+            "active_pair": None if self.active_pair is None else list(self.active_pair),
+            "state": self.state,
+        }
+        if self.start_rule is not None:
+            out["start_rule"] = self.start_rule
+        return out
+
+
+# --------------------------------------------------------------------- Algorithm 3
+def start_tracking(
+    ctx: TrackingContext,
+    intruder: Any,
+    *,
+    guard_speed: float | None = None,
+    strict: bool = False,
+) -> StepResult:
+    """Algorithm 3: the guard's start x_g(0) for the intruder's start x_I(0) (SPEC.md 10).
+
+    x_g(0) is a route point that sees x_I(0) with d_tree(x_g, p_e) <= rho d(x_I(0),
+    R'_ij(p_e)) for every candidate pair (i, j) and both ends e (rule ``"strict"``); when
+    no route point meets that, the relaxations ``"relaxed_pairs"`` then ``"best_slack"``
+    of the module docstring are tried. The rule used is the result's ``start_rule``.
+
+    Parameters
+    ----------
+    ctx
+        The plan's tracking context.
+    intruder
+        x_I(0), a point of P.
+    guard_speed
+        Accepted for symmetry with :func:`track_step` (validated, not used: no motion).
+    strict
+        Only the paper's rule: raise instead of relaxing.
+
+    Returns
+    -------
+    StepResult
+        With ``reached = True``, ``target = guard``, ``start_rule`` and the initial state.
+
+    Raises
+    ------
+    OutsidePolygon
+        If x_I(0) is not in P.
+    NoFeasibleStart
+        If no route point sees x_I(0) (``constraint="visibility"``), or, with
+        ``strict``, if no route point meets the paper's constraints (the message and
+        ``constraint`` name the failing one).
+    """
+    _check_speed(guard_speed)
+    x0 = _intruder_point(ctx, intruder)
+    edge, t, start_rule = _feasible_start(ctx, x0, strict=strict)
+    guard = ctx.point(edge, t)
+    state = _make_state(ctx, edge, t, x0, None, 0)
+    return StepResult(
+        guard=_pair_of(guard),
+        visible=ctx.sees(guard, x0),
+        target=_pair_of(guard),
+        reached=True,
+        active_pair=None,
+        state=state,
+        start_rule=start_rule,
+    )
+
+
+#: (vertex of p_e, rho d(x_I(0), R'_ij(p_e))) for the two ends of a pair.
+_EndRadii = tuple[tuple[int, float], tuple[int, float]]
+
+
+def _end_radii(ctx: TrackingContext, x0: FloatArray) -> list[_EndRadii]:
+    """Per candidate pair, both ends' representative vertex and ball radius."""
+    rho = ctx.rho
+    distances = ctx.pocket_distances(x0)
+    out: list[_EndRadii] = []
+    for q, pair in enumerate(ctx.pairs):
+        ends = []
+        for end, rep in ((0, pair.i), (1, pair.j)):
+            d = ctx.region_distance(q, end, distances)
+            radius = 0.0 if d <= ctx.env.eps else rho * d
+            ends.append((ctx.route.representatives[rep].vertex, radius))
+        out.append((ends[0], ends[1]))
+    return out
+
+
+def _merge_radii(ends: Sequence[_EndRadii], pair_ids: Sequence[int]) -> dict[int, float]:
+    """Per representative vertex: the least radius over the given pairs' ends."""
+    radii: dict[int, float] = {}
+    for q in pair_ids:
+        for vertex, radius in ends[q]:
+            radii[vertex] = min(radii.get(vertex, math.inf), radius)
+    return radii
+
+
+def _feasible_start(
+    ctx: TrackingContext, x0: FloatArray, *, strict: bool = False
+) -> tuple[int | None, float, str]:
+    """Algorithm 3's choice and the rule used (module docstring), or NoFeasibleStart."""
+    env, route = ctx.env, ctx.route
+    if len(route.edges) == 0:
+        if not ctx.sees(route.vertices[0], x0):
+            raise NoFeasibleStart(
+                f"the route's only point {route.vertices[0].tolist()} does not see the "
+                f"intruder at {x0.tolist()}",
+                intruder=x0.tolist(),
+                constraint="visibility",
+            )
+        return None, 0.0, "strict"
+    ends = _end_radii(ctx, x0)
+    radii = _merge_radii(ends, range(len(ctx.pairs)))
+    vis = shapely.Polygon(env.visibility_polygon(x0)).buffer(10 * env.eps)
+    failure: NoFeasibleStart | None = None
+    try:
+        _check_balls_meet(ctx, radii)
+    except NoFeasibleStart as exc:
+        failure = exc
+    if failure is None:
+        best, feasible_somewhere = _scan_strict(ctx, x0, vis, radii)
+        if best is not None:
+            return best[2], best[3], "strict"
+        if not feasible_somewhere:  # the balls meet (Helly) but no edge piece holds it
+            failure = NoFeasibleStart(
+                "the reachability constraints have no common route point",
+                constraint="reachability",
+            )
+        else:
+            failure = NoFeasibleStart(
+                f"no route point that satisfies the reachability constraints "
+                f"d_tree(x_g, p_i) <= (v'/v_I) d(x_I(0), R'_ij(p_i)) sees the intruder at "
+                f"{x0.tolist()}",
+                intruder=x0.tolist(),
+                constraint="visibility",
+            )
+    if strict:
+        raise failure
+    for rule in ("relaxed_pairs", "best_slack"):
+        best = _scan_relaxed(ctx, x0, vis, ends, feasible_only=rule == "relaxed_pairs")
+        if best is not None:
+            return best[2], best[3], rule
+    raise NoFeasibleStart(
+        f"no route point sees the intruder at {x0.tolist()}",
+        intruder=x0.tolist(),
+        constraint="visibility",
+    )
+
+
+def _interval(
+    ctx: TrackingContext, radii: Mapping[int, float], a: int, b: int, length: float
+) -> tuple[float, float]:
+    """The parameters of edge (a, b) within every tree ball (lo > hi: none)."""
+    tol = ctx.env.eps
+    lo, hi = 0.0, 1.0
+    for vertex, radius in radii.items():
+        da, db = ctx.tree_distance[a, vertex], ctx.tree_distance[b, vertex]
+        if length <= tol:
+            if min(da, db) > radius + tol:
+                lo, hi = 1.0, 0.0
+            continue
+        if da <= db:
+            hi = min(hi, (radius - da + tol) / length)
+        else:
+            lo = max(lo, 1.0 - (radius - db + tol) / length)
+    return lo, hi
+
+
+def _visible_pieces(
+    vis: Any, pa: FloatArray, pb: FloatArray, lo: float, hi: float
+) -> list[tuple[float, float]]:
+    """Parameter ranges of [pa + lo (pb - pa), pa + hi (pb - pa)] inside ``vis``."""
+    piece = shapely.LineString([pa + lo * (pb - pa), pa + hi * (pb - pa)])
+    if hi - lo <= 1e-15:
+        piece = shapely.Point(pa + lo * (pb - pa))
+    out = []
+    for part in shapely.get_parts(vis.intersection(piece)):
+        coords = np.asarray(shapely.get_coordinates(part))
+        if len(coords) == 0:
+            continue
+        t_ends = _edge_parameters(coords, pa, pb)
+        out.append((float(t_ends.min()), float(t_ends.max())))
+    return out
+
+
+def _scan_strict(
+    ctx: TrackingContext, x0: FloatArray, vis: Any, radii: Mapping[int, float]
+) -> tuple[tuple[float, float, int, float] | None, bool]:
+    """Rule ``"strict"``: the best (-slack, dist, edge, t) and whether any edge is feasible."""
+    route = ctx.route
+    best: tuple[float, float, int, float] | None = None
+    feasible_somewhere = False
+    for e, (a, b) in enumerate(route.edges.tolist()):
+        length = float(route.edge_lengths[e])
+        lo, hi = _interval(ctx, radii, a, b, length)
+        if lo > hi:
+            continue
+        feasible_somewhere = True
+        pa, pb = route.vertices[a], route.vertices[b]
+        for t_lo, t_hi in _visible_pieces(vis, pa, pb, lo, hi):
+            nearest = _edge_parameters(x0[None, :], pa, pb)
+            grid = np.unique(
+                np.clip(
+                    np.concatenate(
+                        [np.linspace(t_lo, t_hi, _START_GRID + 2), np.clip(nearest, t_lo, t_hi)]
+                    ),
+                    lo,
+                    hi,
+                )
+            )
+            for t in grid.tolist():
+                point = pa + t * (pb - pa)
+                if not ctx.sees(point, x0):
+                    continue
+                slack = _slack(ctx, radii, a, b, length, t)
+                dist = float(np.hypot(*(point - x0)))
+                cand = (-slack, dist, e, t)
+                if best is None or cand < best:
+                    best = cand
+    return best, feasible_somewhere
+
+
+def _scan_relaxed(
+    ctx: TrackingContext,
+    x0: FloatArray,
+    vis: Any,
+    ends: Sequence[_EndRadii],
+    *,
+    feasible_only: bool,
+) -> tuple[float, float, int, float] | None:
+    """Rules ``"relaxed_pairs"`` (``feasible_only``) and ``"best_slack"``.
+
+    The constraints at a route point are those of the pairs through it
+    (:func:`_candidate_pairs`). Returns the best (-slack, dist, edge, t) or None.
+    """
+    route = ctx.route
+    tol = ctx.env.eps
+    merged: dict[tuple[int, ...], dict[int, float]] = {}
+
+    def radii_of(pair_ids: tuple[int, ...]) -> dict[int, float]:
+        found = merged.get(pair_ids)
+        if found is None:
+            found = merged[pair_ids] = _merge_radii(ends, pair_ids)
+        return found
+
+    best: tuple[float, float, int, float] | None = None
+    for e, (a, b) in enumerate(route.edges.tolist()):
+        length = float(route.edge_lengths[e])
+        interior = radii_of(ctx.edge_pairs[e])
+        lo, hi = _interval(ctx, interior, a, b, length) if feasible_only else (0.0, 1.0)
+        if lo > hi:
+            continue
+        pa, pb = route.vertices[a], route.vertices[b]
+        nearest = _edge_parameters(x0[None, :], pa, pb)
+        peak = _slack_peak(ctx, interior, a, b, length)
+        for t_lo, t_hi in _visible_pieces(vis, pa, pb, lo, hi):
+            extra = np.clip(np.concatenate([nearest, [peak]]), t_lo, t_hi)
+            grid = np.unique(
+                np.clip(np.concatenate([np.linspace(t_lo, t_hi, _START_GRID + 2), extra]), lo, hi)
+            )
+            for t in grid.tolist():
+                point = pa + t * (pb - pa)
+                if not ctx.sees(point, x0):
+                    continue
+                radii = radii_of(_candidate_pairs(ctx, e, t))
+                slack = _slack(ctx, radii, a, b, length, t)
+                if feasible_only and slack < -2.0 * tol:
+                    continue  # at a vertex, where more pair paths pass
+                dist = float(np.hypot(*(point - x0)))
+                cand = (-slack, dist, e, t)
+                if best is None or cand < best:
+                    best = cand
+    return best
+
+
+def _slack_peak(
+    ctx: TrackingContext, radii: Mapping[int, float], a: int, b: int, length: float
+) -> float:
+    """The parameter maximising :func:`_slack` on edge (a, b) (concave, piecewise linear).
+
+    On a tree every p_e is beyond one end of the edge, so each term radius - d_tree is
+    A - t L (p_e beyond a) or B + t L (beyond b); the minimum peaks where they cross.
+    """
+    if length <= 0.0 or not radii:
+        return 0.0
+    down, up = math.inf, math.inf
+    for vertex, radius in radii.items():
+        da, db = ctx.tree_distance[a, vertex], ctx.tree_distance[b, vertex]
+        if da <= db:
+            down = min(down, radius - da)
+        else:
+            up = min(up, radius - db - length)
+    if math.isinf(down):
+        return 1.0
+    if math.isinf(up):
+        return 0.0
+    return min(max((down - up) / (2.0 * length), 0.0), 1.0)
+
+
+def _check_balls_meet(ctx: TrackingContext, radii: Mapping[int, float]) -> None:
+    """Tree balls meet iff they meet pairwise (subtrees of a tree are Helly, number 2)."""
+    items = sorted(radii.items())
+    reps = {r.vertex: k for k, r in enumerate(ctx.route.representatives)}
+    for k, (va, ra) in enumerate(items):
+        for vb, rb in items[k + 1 :]:
+            gap = ctx.tree_distance[va, vb]
+            if gap > ra + rb + ctx.env.eps:
+                raise NoFeasibleStart(
+                    f"representatives {reps.get(va)} and {reps.get(vb)} are {gap:.6g} apart "
+                    f"along the route, but the guard must be within {ra:.6g} of the first "
+                    f"and {rb:.6g} of the second ((v'/v_I) times the intruder's distance to "
+                    "their regions)",
+                    constraint="reachability",
+                    representatives=[reps.get(va), reps.get(vb)],
+                    tree_distance=float(gap),
+                    radii=[float(ra), float(rb)],
+                )
+
+
+def _slack(
+    ctx: TrackingContext, radii: Mapping[int, float], a: int, b: int, length: float, t: float
+) -> float:
+    if not radii:
+        return math.inf
+    best = math.inf
+    for vertex, radius in radii.items():
+        d = min(
+            ctx.tree_distance[a, vertex] + t * length,
+            ctx.tree_distance[b, vertex] + (1.0 - t) * length,
+        )
+        best = min(best, radius - d)
+    return best
+
+
+def _edge_parameters(coords: FloatArray, pa: FloatArray, pb: FloatArray) -> FloatArray:
+    d = pb - pa
+    len2 = float(d @ d)
+    if len2 == 0.0:
+        return np.zeros(len(coords))
+    return np.clip((coords - pa) @ d / len2, 0.0, 1.0)
+
+
+# --------------------------------------------------------------------- Algorithm 4
+def track_step(
+    ctx: TrackingContext,
+    state: Mapping[str, Any],
+    intruder: Any,
+    *,
+    dt: float,
+    guard_speed: float | None = None,
+    rule: str = DEFAULT_RULE,
+) -> StepResult:
+    """Algorithm 4 and the guard's motion: one feedback step (SPEC.md section 10).
+
+    Parameters
+    ----------
+    ctx
+        The plan's tracking context.
+    state
+        The state of the previous :class:`StepResult` (validated: see Raises).
+    intruder
+        x_I(t+), a point of P.
+    dt
+        Time step (> 0); the guard moves at most ``guard_speed * dt`` along the tree.
+    guard_speed
+        v_g >= 0; None means v' (unbounded when v' is).
+    rule
+        Which (pair, end) Algorithm 4 follows: ``"paper"`` (fastest approach) or
+        ``"urgent"`` (least slack); see the module docstring.
+
+    Returns
+    -------
+    StepResult
+
+    Raises
+    ------
+    InvalidState
+        Malformed state, another plan's fingerprint, edge or parameter out of range, or
+        an intruder that moved farther than v_I dt since the state's position.
+    OutsidePolygon
+        If x_I(t+) is not in P.
+    InvalidOption
+        If dt or guard_speed is out of range.
+    """
+    if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
+        raise InvalidOption(f"dt must be a positive number, got {dt!r}", field="dt")
+    _check_speed(guard_speed)
+    edge, t, x_prev, active, step = _parse_state(ctx, state)
+    x_new = _intruder_point(ctx, intruder)
+    _check_jump(ctx, x_prev, x_new, dt)
+    speed = ctx.v_prime if guard_speed is None else float(guard_speed)
+    budget = speed * dt
+    candidates = _candidate_pairs(ctx, edge, t)
+    if rule == "paper":
+        chosen = _choose(ctx, candidates, x_prev, x_new, active)
+    elif rule == "urgent":
+        chosen = _choose_urgent(ctx, candidates, x_prev, x_new, edge, t)
+    else:
+        raise InvalidOption(f"rule must be 'paper' or 'urgent', got {rule!r}", field="rule")
+    if chosen is None:
+        guard = ctx.point(edge, t)
+        visible = ctx.sees(guard, x_new)
+        state_out = _make_state(ctx, edge, t, x_new, None, step + 1)
+        return StepResult(_pair_of(guard), visible, _pair_of(guard), True, None, state_out)
+    q, end = chosen
+    pair = ctx.pairs[q]
+    s_guard = _path_coordinate(ctx, q, edge, t)
+    distances = ctx.pocket_distances(x_new, ctx.pockets_of([q]))
+    d_end = ctx.region_distance(q, end, distances)
+    reach = 0.0 if d_end <= ctx.env.eps else ctx.rho * d_end
+    along = min(reach, pair.length)
+    s_target = along if end == 0 else pair.length - along
+    gap = s_target - s_guard
+    move = min(abs(gap), budget) if math.isfinite(budget) else abs(gap)
+    s_new = s_guard + math.copysign(move, gap)
+    reached = abs(s_target - s_new) <= ctx.env.eps
+    if reached:
+        s_new = s_target
+    edge_new, t_new = _path_position(ctx, q, s_new)
+    guard = ctx.point(edge_new, t_new)
+    target = ctx.point(*_path_position(ctx, q, s_target))
+    visible = ctx.sees(guard, x_new)
+    state_out = _make_state(ctx, edge_new, t_new, x_new, (q, end), step + 1)
+    return StepResult(
+        guard=_pair_of(guard),
+        visible=visible,
+        target=_pair_of(target),
+        reached=reached,
+        active_pair=(pair.i, pair.j),
+        state=state_out,
+        moved=move,
+    )
+
+
+def _candidate_pairs(ctx: TrackingContext, edge: int | None, t: float) -> tuple[int, ...]:
+    """Pair paths through the guard's position (decision 1 of the module docstring)."""
+    if edge is None:
+        return ctx.vertex_pairs[0] if ctx.vertex_pairs else ()
+    a, b = (int(v) for v in ctx.route.edges[edge])
+    length = float(ctx.route.edge_lengths[edge])
+    if t * length <= ctx.env.eps:
+        return ctx.vertex_pairs[a]
+    if (1.0 - t) * length <= ctx.env.eps:
+        return ctx.vertex_pairs[b]
+    return ctx.edge_pairs[edge]
+
+
+def _choose(
+    ctx: TrackingContext,
+    candidates: Sequence[int],
+    x_prev: FloatArray,
+    x_new: FloatArray,
+    active: tuple[int, int] | None,
+) -> tuple[int, int] | None:
+    """The active (pair, end): fastest approach, else the previous one (decisions 2-3)."""
+    if not candidates:
+        return None
+    wanted = ctx.pockets_of(candidates)
+    d_prev = ctx.pocket_distances(x_prev, wanted)
+    d_new = ctx.pocket_distances(x_new, wanted)
+    eps = ctx.env.eps
+    best: tuple[float, float, int, int] | None = None
+    for q in candidates:
+        for end in (0, 1):
+            before = ctx.region_distance(q, end, d_prev)
+            after = ctx.region_distance(q, end, d_new)
+            rate = before - after
+            if rate > eps:
+                key = (-rate, after, q, end)
+                if best is None or key < best:
+                    best = key
+    if best is not None:
+        return best[2], best[3]
+    if active is not None and active[0] in candidates:
+        return active
+    return None
+
+
+def _choose_urgent(
+    ctx: TrackingContext,
+    candidates: Sequence[int],
+    x_prev: FloatArray,
+    x_new: FloatArray,
+    edge: int | None,
+    t: float,
+) -> tuple[int, int] | None:
+    """The (pair, end) with the least slack rho d_e(x_I(t+)) - d_tree(x_g, p_e).
+
+    Ties go to the faster approach, then to the lower (pair index, end). The slack is
+    negative exactly when the guard is too far from p_e to reach it before the intruder
+    reaches R'_ij(p_e), so this follows the most endangered constraint.
+    """
+    if not candidates:
+        return None
+    wanted = ctx.pockets_of(candidates)
+    d_prev = ctx.pocket_distances(x_prev, wanted)
+    d_new = ctx.pocket_distances(x_new, wanted)
+    eps = ctx.env.eps
+    rho = ctx.rho
+    best: tuple[float, float, int, int] | None = None
+    for q in candidates:
+        pair = ctx.pairs[q]
+        s_guard = _path_coordinate(ctx, q, edge, t)
+        for end in (0, 1):
+            after = ctx.region_distance(q, end, d_new)
+            before = ctx.region_distance(q, end, d_prev)
+            reach = 0.0 if after <= eps else rho * after
+            gap = s_guard if end == 0 else pair.length - s_guard
+            key = (reach - gap, after - before, q, end)
+            if best is None or key < best:
+                best = key
+    assert best is not None
+    return best[2], best[3]
+
+
+def _path_coordinate(ctx: TrackingContext, q: int, edge: int | None, t: float) -> float:
+    """Tree distance from p_i of the guard, on pair path q (which passes through it)."""
+    pair = ctx.pairs[q]
+    position = ctx.path_index[q]
+    if edge is None:
+        return 0.0
+    a, b = (int(v) for v in ctx.route.edges[edge])
+    length = float(ctx.route.edge_lengths[edge])
+    ka, kb = position.get(a), position.get(b)
+    if ka is not None and kb is not None:
+        return float(pair.cum[ka] + (t if kb > ka else -t) * length)
+    # the guard is at a vertex of the path on an edge off it (a branching vertex)
+    if ka is not None:
+        return float(pair.cum[ka])
+    if kb is not None:
+        return float(pair.cum[kb])
+    raise InvalidState(f"pair path {q} does not pass through edge {edge}")  # not reachable
+
+
+def _path_position(ctx: TrackingContext, q: int, s: float) -> tuple[int, float]:
+    """(edge, t) of the point at tree distance s from p_i along pair path q."""
+    pair = ctx.pairs[q]
+    cum = pair.cum
+    s = min(max(s, 0.0), float(cum[-1]))
+    k = int(np.searchsorted(cum, s, side="right") - 1)
+    k = min(max(k, 0), len(pair.vertices) - 2)
+    a, b = pair.vertices[k], pair.vertices[k + 1]
+    seg = float(cum[k + 1] - cum[k])
+    frac = 0.0 if seg <= 0.0 else min(max((s - float(cum[k])) / seg, 0.0), 1.0)
+    edge = _edge_index(ctx, a, b)
+    ea = int(ctx.route.edges[edge][0])
+    return edge, (frac if ea == a else 1.0 - frac)
+
+
+def _edge_index(ctx: TrackingContext, a: int, b: int) -> int:
+    return ctx._edge_of[(min(a, b), max(a, b))]
+
+
+# --------------------------------------------------------------------------- state
+def _make_state(
+    ctx: TrackingContext,
+    edge: int | None,
+    t: float,
+    intruder: FloatArray,
+    active: tuple[int, int] | None,
+    step: int,
+) -> dict[str, Any]:
+    return {
+        "version": STATE_VERSION,
+        "fingerprint": ctx.fingerprint,
+        "edge": edge,
+        "t": float(t),
+        "intruder": [float(intruder[0]), float(intruder[1])],
+        "active": None if active is None else [int(active[0]), int(active[1])],
+        "step": int(step),
+    }
+
+
+def _parse_state(
+    ctx: TrackingContext, state: Any
+) -> tuple[int | None, float, FloatArray, tuple[int, int] | None, int]:
+    """Validate a received state (structure and consistency with the context)."""
+    if not isinstance(state, Mapping):
+        raise InvalidState(f"state must be an object, got {type(state).__name__}")
+    keys = set(state)
+    if keys != _STATE_KEYS:
+        missing, extra = sorted(_STATE_KEYS - keys), sorted(keys - _STATE_KEYS)
+        raise InvalidState(
+            f"state has missing keys {missing} or unknown keys {extra}",
+            missing=missing,
+            unknown=extra,
+        )
+    if state["version"] != STATE_VERSION or isinstance(state["version"], bool):
+        raise InvalidState(f"state version {state['version']!r} is not {STATE_VERSION}")
+    if state["fingerprint"] != ctx.fingerprint:
+        raise InvalidState(
+            "state belongs to another plan (fingerprint mismatch)",
+            code="stale_state",
+        )
+    n_edges = len(ctx.route.edges)
+    edge = state["edge"]
+    if n_edges == 0:
+        if edge is not None:
+            raise InvalidState(f"the route has no edges, state names edge {edge!r}")
+    elif not _is_int(edge) or not 0 <= edge < n_edges:
+        raise InvalidState(f"state edge {edge!r} is not in [0, {n_edges})")
+    t = state["t"]
+    if not _is_number(t) or not 0.0 <= float(t) <= 1.0:
+        raise InvalidState(f"state parameter t = {t!r} is not a number in [0, 1]")
+    point = state["intruder"]
+    if (
+        not isinstance(point, list | tuple)
+        or len(point) != 2
+        or not all(_is_number(c) and math.isfinite(float(c)) for c in point)
+    ):
+        raise InvalidState(f"state intruder {point!r} is not a pair of finite numbers")
+    x_prev = np.array([float(point[0]), float(point[1])])
+    if not ctx.contains(x_prev):
+        raise InvalidState(f"state intruder {x_prev.tolist()} is not in the polygon")
+    active = state["active"]
+    if active is not None:
+        if (
+            not isinstance(active, list | tuple)
+            or len(active) != 2
+            or not all(_is_int(v) for v in active)
+            or not 0 <= active[0] < len(ctx.pairs)
+            or active[1] not in (0, 1)
+        ):
+            raise InvalidState(f"state active {active!r} is not [pair index, end 0 or 1]")
+        active = (int(active[0]), int(active[1]))
+    step = state["step"]
+    if not _is_int(step) or step < 0:
+        raise InvalidState(f"state step {step!r} is not a non-negative integer")
+    return (None if edge is None else int(edge)), float(t), x_prev, active, int(step)
+
+
+def _check_jump(ctx: TrackingContext, x_prev: FloatArray, x_new: FloatArray, dt: float) -> None:
+    """The intruder cannot have moved farther than v_I dt (geodesically) since the state."""
+    limit = ctx.intruder_speed * dt * (1.0 + _JUMP_SLACK) + 10.0 * ctx.env.eps
+    straight = float(np.hypot(*(x_new - x_prev)))
+    if straight <= limit and ctx.sees(x_prev, x_new):
+        return
+    travelled = straight if straight > limit else ctx.env.geodesic.point_distance(x_prev, x_new)
+    if travelled > limit:
+        raise InvalidState(
+            f"the intruder moved {travelled:.6g} (geodesic) from {x_prev.tolist()} to "
+            f"{x_new.tolist()} in dt = {dt:g}, more than v_I dt = {ctx.intruder_speed * dt:.6g}",
+            code="impossible_motion",
+            distance=travelled,
+            limit=ctx.intruder_speed * dt,
+        )
+
+
+def _intruder_point(ctx: TrackingContext, intruder: Any) -> FloatArray:
+    try:
+        x = np.asarray(intruder, dtype=float).reshape(2)
+    except (TypeError, ValueError) as exc:
+        raise InvalidOption(f"intruder must be [x, y], got {intruder!r}") from exc
+    if not np.all(np.isfinite(x)):
+        raise InvalidOption(f"intruder must be finite, got {x.tolist()}")
+    if not ctx.contains(x):
+        raise OutsidePolygon(
+            f"intruder ({x[0]:.9g}, {x[1]:.9g}) is not in the polygon", point=x.tolist()
+        )
+    return x
+
+
+def _check_speed(guard_speed: float | None) -> None:
+    if guard_speed is None:
+        return
+    if not _is_number(guard_speed) or math.isnan(guard_speed) or guard_speed < 0:
+        raise InvalidOption(
+            f"guard_speed must be a number >= 0 (or null for v'), got {guard_speed!r}",
+            field="guard_speed",
+        )
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _pair_of(point: FloatArray) -> tuple[float, float]:
+    return (float(point[0]), float(point[1]))
