@@ -1,0 +1,129 @@
+"""The FastAPI app factory (``create_app``) and the module-level ``app`` for uvicorn.
+
+``create_app(settings)`` builds the app without touching the environment; the store,
+the planning pool, the context cache and the state signer are opened at startup
+(lifespan) from the given settings, or from :func:`service.settings.get_settings`.
+"""
+
+from __future__ import annotations
+
+import logging
+import secrets
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse
+from starlette.concurrency import run_in_threadpool
+
+from proute import __version__
+from service.contexts import ContextCache
+from service.deps import resolve_settings
+from service.errors import install_error_handlers
+from service.logs import RequestIdMiddleware
+from service.middleware import BodyLimitMiddleware
+from service.routers import plans, track
+from service.settings import Settings, get_settings
+from service.state import StateSigner
+from service.store import open_store
+from service.workers import PlanningPool
+
+__all__ = ["app", "create_app"]
+
+logger = logging.getLogger("proute.service")
+
+
+def _signing_key(settings: Settings, store: Any) -> bytes:
+    if settings.state_secret is not None:
+        return settings.state_secret.get_secret_value().encode()
+    return bytes.fromhex(store.meta_setdefault("state_secret", lambda: secrets.token_hex(32)))
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the service.
+
+    Parameters
+    ----------
+    settings
+        The settings to use; None reads them from the environment at startup (through
+        the cached :func:`get_settings`).
+
+    Returns
+    -------
+    FastAPI
+    """
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        resolved = resolve_settings(app)
+        app.state.settings = resolved
+        store = open_store(resolved.store_url)
+        pool = PlanningPool(
+            resolved.workers,
+            resolved.queue_size,
+            retry_after_s=resolved.retry_after_s,
+            nice=resolved.worker_nice,
+        )
+        app.state.store = store
+        app.state.pool = pool
+        app.state.cache = ContextCache(store, resolved.track_cache_size)
+        app.state.signer = StateSigner(_signing_key(resolved, store))
+        try:
+            await pool.warm_up()
+            logger.info(
+                "proute service ready",
+                extra={"workers": resolved.workers, "store": resolved.store_url.split("://")[0]},
+            )
+            yield
+        finally:
+            pool.close()
+            store.close()
+
+    app = FastAPI(
+        title="proute",
+        version=__version__,
+        summary="p-routes: a guard's route keeping line-of-sight with an intruder in a polygon",
+        lifespan=lifespan,
+    )
+    if settings is not None:
+        app.dependency_overrides[get_settings] = lambda: settings
+
+    def body_limit() -> int:
+        value = getattr(app.state, "settings", None)
+        return (value or resolve_settings(app)).max_body_bytes
+
+    install_error_handlers(app)
+    app.include_router(plans.router)
+    app.include_router(track.router)
+    # Outermost last: the request id wraps everything, including 413s.
+    app.add_middleware(BodyLimitMiddleware, limit=body_limit)
+    app.add_middleware(RequestIdMiddleware)
+
+    @app.get("/healthz", tags=["operations"], summary="Liveness")
+    async def healthz() -> dict[str, str]:
+        """The process answers."""
+        return {"status": "ok"}
+
+    @app.get("/readyz", tags=["operations"], summary="Readiness")
+    async def readyz(request: Request) -> JSONResponse:
+        """Store reachable and planning workers up (503 otherwise)."""
+        state = request.app.state
+        checks: dict[str, str] = {}
+        try:
+            await run_in_threadpool(state.store.ping)
+            checks["store"] = "ok"
+        except Exception as exc:  # any store failure means "not ready"
+            checks["store"] = f"error: {type(exc).__name__}"
+        checks["workers"] = "ok" if state.pool.healthy() else "down"
+        ready = all(v == "ok" for v in checks.values())
+        return JSONResponse(
+            {"status": "ready" if ready else "not_ready", **checks},
+            status_code=200 if ready else 503,
+        )
+
+    return app
+
+
+#: For ``uvicorn service.app:app``; settings are read from the environment at startup.
+app = create_app()

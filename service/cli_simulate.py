@@ -1,0 +1,69 @@
+"""``proute simulate PLAN.json --intruder STRATEGY``: the tracking simulator (SPEC.md 10).
+
+Prints the metrics of :func:`proute.simulate.simulate` as JSON on standard output; with
+``--svg OUT.svg`` also writes the two trajectories and the first loss. Exit status: 0 on
+success, 2 for invalid input (message on standard error).
+
+Hook it into :data:`service.cli.COMMANDS` with ``add_simulate_command``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_simulate_command"]
+
+EXIT_OK = 0
+EXIT_INVALID = 2
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from proute.errors import ProuteError
+    from proute.simulate import simulate, simulation_svg
+    from proute.tracking import TrackingContext
+
+    try:
+        doc = json.loads(Path(args.plan).read_text())
+        ctx = TrackingContext.from_document(doc)
+        script = json.loads(Path(args.script).read_text()) if args.script else None
+        result = simulate(
+            ctx,
+            args.intruder,
+            guard_speed=args.guard_speed,
+            dt=args.dt,
+            steps=args.steps,
+            seed=args.seed,
+            script=script,
+            rule=args.rule,
+        )
+    except (OSError, ValueError) as exc:
+        sys.stderr.write(f"proute simulate: {exc}\n")
+        return EXIT_INVALID
+    except ProuteError as exc:
+        sys.stderr.write(f"proute simulate: {exc.code}: {exc.message}\n")
+        return EXIT_INVALID
+    sys.stdout.write(json.dumps(result.to_dict(), indent=2) + "\n")
+    if args.svg:
+        Path(args.svg).write_text(simulation_svg(ctx, result))
+    return EXIT_OK
+
+
+def add_simulate_command(subparsers: Any) -> None:
+    """Add the ``simulate`` sub-command to an argparse sub-parsers object."""
+    from proute.simulate import STRATEGIES
+
+    p = subparsers.add_parser("simulate", help="simulate an intruder against a plan's guard")
+    p.add_argument("plan", metavar="PLAN.json", help="a plan document (proute plan's output)")
+    p.add_argument("--intruder", required=True, choices=STRATEGIES, help="intruder strategy")
+    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--dt", type=float, default=0.05)
+    p.add_argument("--guard-speed", type=float, default=None, help="v_g (default: v')")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--rule", choices=("paper", "urgent"), default=None)
+    p.add_argument("--script", metavar="POINTS.json", default=None, help="for 'scripted'")
+    p.add_argument("--svg", metavar="OUT.svg", default=None)
+    p.set_defaults(func=_cmd_simulate)

@@ -1,0 +1,40 @@
+"""Shared FastAPI dependencies: settings, store, planning pool, context cache, signer."""
+
+from __future__ import annotations
+
+from fastapi import Request
+
+from service.contexts import ContextCache
+from service.settings import Settings, get_settings
+from service.state import StateSigner
+from service.store import PlanStore
+from service.workers import PlanningPool
+
+__all__ = ["get_cache", "get_pool", "get_settings", "get_signer", "get_store", "resolve_settings"]
+
+
+def resolve_settings(app: object) -> Settings:
+    """The app's settings: a test override of :func:`get_settings`, else the environment."""
+    overrides = getattr(app, "dependency_overrides", {})
+    factory = overrides.get(get_settings, get_settings)
+    return factory()
+
+
+def get_store(request: Request) -> PlanStore:
+    """The plan store opened at startup."""
+    return request.app.state.store
+
+
+def get_pool(request: Request) -> PlanningPool:
+    """The planning process pool started at startup."""
+    return request.app.state.pool
+
+
+def get_cache(request: Request) -> ContextCache:
+    """The tracking-context LRU."""
+    return request.app.state.cache
+
+
+def get_signer(request: Request) -> StateSigner:
+    """The tracking-state signer."""
+    return request.app.state.signer

@@ -1,0 +1,87 @@
+"""Service settings from ``PROUTE_*`` environment variables (pydantic-settings).
+
+Settings are never built at import time: routes and the app factory get them through
+:func:`get_settings` (cached), which tests replace with ``app.dependency_overrides`` or by
+passing a :class:`Settings` to :func:`service.app.create_app`.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Literal
+
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+__all__ = ["Settings", "get_settings"]
+
+
+class Settings(BaseSettings):
+    """Everything an operator can set (environment variables ``PROUTE_<FIELD>``).
+
+    Attributes
+    ----------
+    store_url
+        ``sqlite:///relative.db``, ``sqlite:////absolute.db``, ``sqlite://`` (throw-away,
+        in memory) or ``memory://``.
+    workers
+        Planning processes.
+    queue_size
+        Plans that may wait for a free worker; beyond ``workers + queue_size`` plans in
+        the system, POST /plan answers 503 with ``Retry-After``.
+    max_vertices
+        Largest polygon accepted (413 beyond).
+    max_body_bytes
+        Largest request body accepted (413 beyond, rejected before it is read).
+    max_plan_seconds
+        Ceiling on a plan's total time budget (``rrt.time_limit_s`` plus
+        ``refine.time_limit_s`` when refining); a request asking for more is refused.
+    plan_grace_s
+        Slack added to a plan's own time limits before the worker interrupts it.
+    retry_after_s
+        The ``Retry-After`` value of a 503.
+    worker_nice
+        Niceness of the planning processes (they yield the CPU to /track).
+    track_cache_size
+        Plans whose tracking precomputation is kept in memory (LRU).
+    state_secret
+        HMAC key for tracking states. Unset: a random key created once and kept in the
+        plan store, so restarts and replicas sharing the store accept each other's states.
+    log_level
+        ``DEBUG``, ``INFO``, ``WARNING`` or ``ERROR``.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="PROUTE_", extra="ignore")
+
+    store_url: str = "sqlite:///proute.db"
+    workers: int = Field(default=2, ge=1, le=64)
+    queue_size: int = Field(default=16, ge=0, le=10_000)
+    max_vertices: int = Field(default=5000, ge=3, le=1_000_000)
+    max_body_bytes: int = Field(default=1_048_576, ge=1024, le=1_073_741_824)
+    max_plan_seconds: float = Field(default=300.0, gt=0, le=86_400)
+    plan_grace_s: float = Field(default=5.0, ge=0, le=3600)
+    retry_after_s: int = Field(default=5, ge=1, le=3600)
+    worker_nice: int = Field(default=10, ge=0, le=19)
+    track_cache_size: int = Field(default=128, ge=1, le=100_000)
+    state_secret: SecretStr | None = None
+    log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
+
+    @field_validator("log_level", mode="before")
+    @classmethod
+    def _upper(cls, value: object) -> object:
+        return value.upper() if isinstance(value, str) else value
+
+    @field_validator("store_url")
+    @classmethod
+    def _known_scheme(cls, value: str) -> str:
+        if not (value.startswith("sqlite://") or value == "memory://"):
+            raise ValueError(
+                f"PROUTE_STORE_URL must be sqlite:///FILE, sqlite:// or memory://, got {value!r}"
+            )
+        return value
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> Settings:
+    """The process's settings, read from the environment once (a FastAPI dependency)."""
+    return Settings()

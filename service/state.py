@@ -1,0 +1,104 @@
+"""Signed tracking states: the server keeps no session, the client carries the state.
+
+The library's tracking state is a plain JSON dict. The service hands the client an
+envelope ``{"v": 1, "token": "<payload>.<signature>"}`` where ``payload`` is the
+base64url of the canonical JSON ``{"plan_id": ..., "state": ...}`` (sorted keys, compact
+separators) and ``signature`` the base64url HMAC-SHA256 of ``payload`` under the service
+key. Signing the exact bytes (not a re-serialisation of what the client sends back)
+makes verification independent of how the client's JSON library prints numbers.
+
+Key: ``PROUTE_STATE_SECRET`` when set (every replica must share it); otherwise a random
+key created on first use and kept in the plan store, so restarts and replicas sharing
+the store accept each other's states.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import hashlib
+import hmac
+import json
+from typing import Any
+
+from proute.errors import InvalidState
+
+__all__ = ["STATE_VERSION", "StateSigner"]
+
+STATE_VERSION = 1
+#: Largest token accepted (the body limit bounds it too; this keeps decoding cheap).
+MAX_TOKEN_CHARS = 4 * 1024 * 1024
+
+
+def _b64(data: bytes) -> str:
+    return base64.urlsafe_b64encode(data).rstrip(b"=").decode("ascii")
+
+
+def _unb64(text: str) -> bytes:
+    return base64.urlsafe_b64decode(text + "=" * (-len(text) % 4))
+
+
+class StateSigner:
+    """Sign and verify tracking states for one key.
+
+    Parameters
+    ----------
+    key
+        HMAC-SHA256 key (at least 16 bytes).
+    """
+
+    def __init__(self, key: bytes) -> None:
+        if len(key) < 16:
+            raise ValueError("the state-signing key must have at least 16 bytes")
+        self._key = key
+
+    def _mac(self, payload: str) -> str:
+        return _b64(hmac.new(self._key, payload.encode("ascii"), hashlib.sha256).digest())
+
+    def sign(self, plan_id: str, state: dict[str, Any]) -> dict[str, Any]:
+        """The envelope the client receives as ``state``."""
+        canonical = json.dumps(
+            {"plan_id": plan_id, "state": state}, sort_keys=True, separators=(",", ":")
+        )
+        payload = _b64(canonical.encode())
+        return {"v": STATE_VERSION, "token": f"{payload}.{self._mac(payload)}"}
+
+    def verify(self, plan_id: str, envelope: dict[str, Any]) -> dict[str, Any]:
+        """The library state inside a client's envelope.
+
+        Raises
+        ------
+        InvalidState
+            Code ``invalid_state`` for a malformed, tampered or foreign envelope (signed
+            for another plan or by another key).
+        """
+        token = envelope.get("token")
+        if envelope.get("v") != STATE_VERSION or not isinstance(token, str):
+            raise InvalidState(
+                'state must be the "state" object of a previous /track response, unchanged',
+                field="state",
+            )
+        if len(token) > MAX_TOKEN_CHARS or token.count(".") != 1:
+            raise InvalidState("state token is malformed", field="state")
+        payload, signature = token.split(".")
+        if not hmac.compare_digest(signature, self._mac(payload)):
+            raise InvalidState(
+                "state signature does not match: the state was altered or issued by "
+                "another deployment",
+                field="state",
+            )
+        try:
+            decoded = json.loads(_unb64(payload))
+        except (ValueError, binascii.Error):
+            raise InvalidState("state token is malformed", field="state") from None
+        if not isinstance(decoded, dict) or decoded.get("plan_id") != plan_id:
+            raise InvalidState(
+                f"state belongs to plan {decoded.get('plan_id')!r}, not {plan_id!r}"
+                if isinstance(decoded, dict)
+                else "state token is malformed",
+                field="state",
+            )
+        state = decoded.get("state")
+        if not isinstance(state, dict):
+            raise InvalidState("state token is malformed", field="state")
+        return state

@@ -1,0 +1,215 @@
+"""Process pool for CPU-bound planning, with a bounded queue and crash recovery.
+
+- ``concurrent.futures.ProcessPoolExecutor`` with the ``forkserver`` context (``spawn``
+  where forkserver is unavailable); the fork server preloads the planner, so a new
+  worker starts in milliseconds and never inherits the event loop's threads.
+- At most ``workers + queue_size`` jobs are admitted; beyond that :class:`QueueFull`
+  (503 with ``Retry-After``).
+- Each job is bounded by its own time limits: the worker interrupts itself at the hard
+  limit (see :func:`service.planning.run_plan_job`); should a worker hang anyway, the
+  parent gives up ``hang_grace_s`` later, restarts the pool and answers ``worker_failed``.
+- A worker that dies (segfault, OOM kill) breaks a ProcessPoolExecutor for every job in
+  it. The pool is rebuilt at once, and each job that was in the broken pool is re-run
+  alone in a fresh single-process executor: the job that crashes alone is the culprit and
+  gets ``worker_failed``; the others succeed. So a crash fails only its own request.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import multiprocessing
+import os
+from collections.abc import Callable
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from service.errors import QueueFull, WorkerFailed
+
+__all__ = ["PlanningPool"]
+
+logger = logging.getLogger("proute.workers")
+
+_PRELOAD = ["numpy", "shapely", "scipy.spatial", "proute.pipeline", "service.planning"]
+
+
+def _context() -> multiprocessing.context.BaseContext:
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(_PRELOAD)  # an ImportError here is skipped, not fatal
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+class PlanningPool:
+    """Bounded, self-healing process pool.
+
+    Parameters
+    ----------
+    workers
+        Processes.
+    queue_size
+        Jobs that may wait beyond the ``workers`` running ones.
+    retry_after_s
+        ``Retry-After`` of the 503 when full.
+    hang_grace_s
+        Extra wait beyond a job's hard limit before the worker is declared hung.
+    nice
+        CPU niceness added to each worker (planning yields the CPU to /track).
+    """
+
+    def __init__(
+        self,
+        workers: int,
+        queue_size: int,
+        *,
+        retry_after_s: int = 5,
+        hang_grace_s: float = 30.0,
+        nice: int = 10,
+    ) -> None:
+        self.workers = workers
+        self.capacity = workers + queue_size
+        self.retry_after_s = retry_after_s
+        self.hang_grace_s = hang_grace_s
+        self.nice = nice
+        self._ctx = _context()
+        self._executor = self._new_executor(workers)
+        self._generation = 0
+        self._admitted = 0
+        self._isolated = asyncio.Semaphore(workers)
+        self._closed = False
+
+    def _new_executor(self, workers: int) -> ProcessPoolExecutor:
+        from service.planning import worker_init
+
+        return ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=self._ctx,
+            initializer=worker_init,
+            initargs=(self.nice,),
+        )
+
+    @property
+    def in_flight(self) -> int:
+        """Jobs admitted and not finished (running or queued)."""
+        return self._admitted
+
+    async def warm_up(self, timeout_s: float = 60.0) -> None:
+        """Start every worker (so the first plan does not pay for it)."""
+        from service.planning import ping
+
+        loop = asyncio.get_running_loop()
+        futures = [
+            asyncio.wrap_future(self._executor.submit(ping), loop=loop) for _ in range(self.workers)
+        ]
+        await asyncio.wait_for(asyncio.gather(*futures), timeout_s)
+
+    def healthy(self) -> bool:
+        """True when the pool accepts jobs and its worker processes are alive."""
+        if self._closed:
+            return False
+        processes = getattr(self._executor, "_processes", None) or {}
+        broken = bool(getattr(self._executor, "_broken", False))
+        return not broken and all(p.is_alive() for p in processes.values())
+
+    def _restart(self, generation: int) -> None:
+        """Replace the executor once per broken generation (later callers see it done)."""
+        if generation != self._generation or self._closed:
+            return
+        old = self._executor
+        self._generation += 1
+        self._executor = self._new_executor(self.workers)
+        self._kill(old)
+        logger.warning("planning pool restarted", extra={"generation": self._generation})
+
+    @staticmethod
+    def _kill(executor: ProcessPoolExecutor) -> None:
+        processes = list((getattr(executor, "_processes", None) or {}).values())
+        for proc in processes:
+            if proc.is_alive():
+                proc.kill()
+        executor.shutdown(wait=False, cancel_futures=True)
+
+    async def run(self, fn: Callable[..., Any], *args: Any, hard_limit_s: float) -> Any:
+        """Run ``fn(*args)`` in a worker and return its result.
+
+        Raises
+        ------
+        QueueFull
+            When ``workers + queue_size`` jobs are already admitted.
+        WorkerFailed
+            When the job's worker died or hung.
+        """
+        if self._admitted >= self.capacity:
+            raise QueueFull(
+                f"all {self.workers} planning workers are busy and the queue "
+                f"({self.capacity - self.workers}) is full; retry later",
+                retry_after_s=self.retry_after_s,
+                in_flight=self._admitted,
+            )
+        self._admitted += 1
+        try:
+            return await self._run_admitted(fn, args, hard_limit_s)
+        finally:
+            self._admitted -= 1
+
+    async def _run_admitted(
+        self, fn: Callable[..., Any], args: tuple[Any, ...], limit: float
+    ) -> Any:
+        loop = asyncio.get_running_loop()
+        generation = self._generation
+        try:
+            future: Future[Any] = self._executor.submit(fn, *args)
+        except (BrokenProcessPool, RuntimeError):
+            self._restart(generation)
+            generation = self._generation
+            future = self._executor.submit(fn, *args)
+        # The wait covers queueing too: a job may wait for every job ahead of it.
+        queue_factor = 1 + self._admitted / self.workers
+        try:
+            return await asyncio.wait_for(
+                asyncio.shield(asyncio.wrap_future(future, loop=loop)),
+                limit * queue_factor + self.hang_grace_s,
+            )
+        except BrokenProcessPool:
+            self._restart(generation)
+            return await self._run_isolated(fn, args, limit)
+        except TimeoutError:
+            future.cancel()
+            self._restart(generation)
+            raise WorkerFailed(
+                f"the planning worker did not answer within {limit:g} s (+ grace) and was "
+                "restarted",
+                reason="hung",
+            ) from None
+
+    async def _run_isolated(
+        self, fn: Callable[..., Any], args: tuple[Any, ...], limit: float
+    ) -> Any:
+        """Re-run one job alone in a fresh process, to tell its crash from a neighbour's."""
+        loop = asyncio.get_running_loop()
+        async with self._isolated:
+            executor = self._new_executor(1)
+            try:
+                future = executor.submit(fn, *args)
+                return await asyncio.wait_for(
+                    asyncio.wrap_future(future, loop=loop), limit + self.hang_grace_s
+                )
+            except BrokenProcessPool:
+                logger.error("planning worker crashed on this request", extra={"pid": os.getpid()})
+                raise WorkerFailed(
+                    "the planning worker crashed while computing this plan", reason="crashed"
+                ) from None
+            except TimeoutError:
+                raise WorkerFailed(
+                    f"the planning worker did not answer within {limit:g} s (+ grace)",
+                    reason="hung",
+                ) from None
+            finally:
+                self._kill(executor)
+
+    def close(self) -> None:
+        """Stop every worker (pending jobs are cancelled)."""
+        self._closed = True
+        self._kill(self._executor)

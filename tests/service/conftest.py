@@ -1,0 +1,31 @@
+"""Fixtures of the service tests: a real uvicorn server in a subprocess.
+
+The server (see :class:`svc_helpers.LiveServer`) runs ``proute serve`` (uvicorn with
+uvloop and httptools, the app factory) on 127.0.0.1 on a free port with a temporary
+SQLite store; it is ready once /readyz answers (a bounded poll) and is killed afterwards.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import httpx
+import pytest
+from svc_helpers import LiveServer
+
+
+@pytest.fixture(scope="module")
+def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    """A real server on a fresh SQLite store, shared by a test module."""
+    server = LiveServer(tmp_path_factory.mktemp("store") / "proute.db")
+    server.start()
+    try:
+        yield server
+    finally:
+        server.kill()
+
+
+@pytest.fixture(scope="module")
+def client(live_server: LiveServer) -> Iterator[httpx.Client]:
+    with live_server.client() as c:
+        yield c

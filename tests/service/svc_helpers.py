@@ -1,0 +1,131 @@
+"""Helpers of the service tests (a uniquely named module, imported by the tests)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import httpx
+
+REPO = Path(__file__).resolve().parents[2]
+SHARED_POLYGONS = REPO.parent / "shared" / "polygons"
+
+SQUARE = [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]
+L_SHAPE = [[0.0, 0.0], [10.0, 0.0], [10.0, 4.0], [4.0, 4.0], [4.0, 10.0], [0.0, 10.0]]
+
+READY_TIMEOUT_S = 60.0
+
+
+def free_port() -> int:
+    """A TCP port free on 127.0.0.1 right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def shared_polygon(relative: str) -> list[list[float]] | None:
+    """Vertices of a shared polygon, None when ../shared/polygons is absent."""
+    path = SHARED_POLYGONS / relative
+    if not path.is_file():
+        return None
+    return json.loads(path.read_text())["vertices"]
+
+
+@dataclass
+class LiveServer:
+    """A uvicorn subprocess serving the app on ``base_url``."""
+
+    db_path: Path
+    env_overrides: dict[str, str] = field(default_factory=dict)
+    port: int = 0
+    process: subprocess.Popen[bytes] | None = None
+    log_path: Path | None = None
+
+    @property
+    def base_url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def start(self) -> None:
+        self.port = free_port()
+        env = {
+            **os.environ,
+            "PROUTE_STORE_URL": f"sqlite:///{self.db_path}",
+            "PROUTE_WORKERS": "2",
+            "PROUTE_LOG_LEVEL": "WARNING",
+            **self.env_overrides,
+        }
+        code = (
+            "import sys; from service.cli import main; "
+            f"sys.exit(main(['serve', '--host', '127.0.0.1', '--port', '{self.port}']))"
+        )
+        self.log_path = self.db_path.with_suffix(f".{self.port}.log")
+        log = self.log_path.open("wb")
+        self.process = subprocess.Popen(
+            [sys.executable, "-c", code],
+            cwd=REPO,
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,  # its own process group: kill the workers with it
+        )
+        log.close()
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                raise RuntimeError(f"server exited early:\n{self.log_path.read_text()[-4000:]}")
+            try:
+                if httpx.get(f"{self.base_url}/readyz", timeout=1.0).status_code == 200:
+                    return
+            except httpx.TransportError:
+                pass
+            time.sleep(0.05)  # bounded readiness poll, not a wait for a result
+        self.kill()
+        raise RuntimeError("server did not become ready within the deadline")
+
+    def kill(self, sig: int = signal.SIGKILL) -> None:
+        if self.process is None:
+            return
+        try:
+            os.killpg(self.process.pid, sig)
+        except ProcessLookupError:
+            pass
+        try:
+            self.process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.process.pid, signal.SIGKILL)
+            self.process.wait(timeout=10)
+        self.process = None
+
+    def client(self, timeout: float = 60.0) -> httpx.Client:
+        return httpx.Client(base_url=self.base_url, timeout=timeout)
+
+
+def comb(
+    teeth: int, *, width: float = 1.0, gap: float = 1.0, depth: float = 4.0
+) -> list[list[float]]:
+    """A comb: a base bar with ``teeth`` rectangular teeth (many reflex vertices)."""
+    pitch = width + gap
+    top = [[0.0, 0.0], [teeth * pitch - gap, 0.0]]
+    ring = [*top]
+    x = teeth * pitch - gap
+    for k in range(teeth):
+        right = x - k * pitch
+        left = right - width
+        ring += [[right, 1.0 + depth], [left, 1.0 + depth]]
+        if k < teeth - 1:
+            ring += [[left, 1.0], [left - gap, 1.0]]
+    return ring
+
+
+def percentile(values: list[float], q: float) -> float:
+    """The q-th percentile (nearest rank) of ``values``."""
+    ordered = sorted(values)
+    rank = max(0, min(len(ordered) - 1, round(q / 100 * len(ordered) + 0.5) - 1))
+    return ordered[rank]

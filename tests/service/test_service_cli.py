@@ -1,0 +1,96 @@
+"""``proute plan``: input formats and exit statuses (0, 2, 3)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from svc_helpers import L_SHAPE, REPO, SQUARE
+
+
+def _run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "service.cli", *args],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+@pytest.mark.parametrize(
+    "content",
+    [
+        L_SHAPE,
+        {"type": "Polygon", "coordinates": [[*L_SHAPE, L_SHAPE[0]]]},
+        {
+            "type": "Feature",
+            "properties": {},
+            "geometry": {"type": "Polygon", "coordinates": [L_SHAPE]},
+        },
+        {"name": "l", "vertices": L_SHAPE, "holes": []},
+    ],
+    ids=["points", "geojson", "feature", "shared_format"],
+)
+def test_plan_formats(tmp_path: Path, content: object) -> None:
+    path = tmp_path / "polygon.json"
+    path.write_text(json.dumps(content))
+    done = _run("plan", str(path), "--seed", "5", "--no-refine")
+    assert done.returncode == 0, done.stderr
+    doc = json.loads(done.stdout)
+    assert doc["seed"] == 5
+    assert len(doc["essential_cuts"]) == 2
+
+
+def test_plan_svg(tmp_path: Path) -> None:
+    pytest.importorskip("proute.render")
+    import xml.etree.ElementTree as ET
+
+    path, svg = tmp_path / "square.json", tmp_path / "out.svg"
+    path.write_text(json.dumps(SQUARE))
+    done = _run("plan", str(path), "--svg", str(svg))
+    assert done.returncode == 0, done.stderr
+    assert ET.parse(svg).getroot().tag.endswith("svg")
+
+
+@pytest.mark.parametrize(
+    ("content", "status", "needle"),
+    [
+        ("{not json", 2, "invalid input"),
+        (json.dumps([[0, 0], [1, 1]]), 2, "too_few_vertices"),
+        (json.dumps([[0, 0], [10, 10], [10, 0], [0, 10]]), 2, "self_intersection"),
+        (json.dumps({"vertices": SQUARE, "holes": [[[4, 4], [6, 4], [6, 6]]]}), 2, "holes"),
+        (json.dumps({"what": 1}), 2, "vertices"),
+    ],
+    ids=["not_json", "two_points", "bowtie", "holes", "unknown_object"],
+)
+def test_plan_invalid_input(tmp_path: Path, content: str, status: int, needle: str) -> None:
+    path = tmp_path / "bad.json"
+    path.write_text(content)
+    done = _run("plan", str(path))
+    assert done.returncode == status
+    assert needle in done.stderr
+    assert done.stdout == ""
+
+
+def test_plan_budget_exhausted_exit_3(tmp_path: Path) -> None:
+    from service.cli import EXIT_BUDGET
+
+    path = tmp_path / "l.json"
+    path.write_text(json.dumps(L_SHAPE))
+    code = (
+        "import sys; import service.cli as cli; from service.schemas import RRTRequestOptions;"
+        "RRTRequestOptions.model_fields['max_iterations'].default = 1;"
+        "RRTRequestOptions.model_fields['goal_bias'].default = 0.0;"
+        "RRTRequestOptions.model_fields['step'].default = 0.001;"
+        "RRTRequestOptions.model_rebuild(force=True);"
+        f"sys.exit(cli.main(['plan', {str(path)!r}, '--seed', '1']))"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == EXIT_BUDGET, done.stderr
+    assert "budget" in done.stderr
