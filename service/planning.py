@@ -22,7 +22,7 @@ from collections.abc import Callable, Mapping
 from types import FrameType, ModuleType
 from typing import Any
 
-from proute.errors import InvalidOption, OutsidePolygon, PlannerExhausted, ProuteError
+from proute.errors import OutsidePolygon, PlannerExhausted, ProuteError
 from service.schemas import PlanRequest
 
 __all__ = ["encode_document", "finite", "plan_document", "run_plan_job"]
@@ -115,14 +115,6 @@ def plan_document(request: Mapping[str, Any] | PlanRequest) -> dict[str, Any]:
             field="intruder_start",
             point=req.intruder_start,
         )
-    if req.game.enabled:
-        # Extension point for the pursuit-game engineer: compute speeds.game here
-        # ({"v_estimate", "v_conservative", "resolution", "seconds"}) once it exists.
-        raise InvalidOption(
-            "game.enabled: the pursuit game has not landed in this build yet",
-            code="game_unavailable",
-            field="game.enabled",
-        )
     from proute.pipeline import plan as run_pipeline
 
     result = run_pipeline(
@@ -140,6 +132,11 @@ def plan_document(request: Mapping[str, Any] | PlanRequest) -> dict[str, Any]:
                 time_limit_s=req.refine.time_limit_s,
                 seed=req.seed if req.seed is not None else result.seed,
             )
+    if req.game.enabled:
+        # issue 8: the pursuit game's minimum speed of the final route, as speeds.game
+        from proute.game import attach_game
+
+        result = attach_game(result, resolution=req.game.resolution)
     doc = finite(result.to_dict())
     if req.intruder_start is not None:
         _guard_start(doc, list(req.intruder_start))

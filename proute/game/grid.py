@@ -1,0 +1,617 @@
+"""The discretisation of the pursuit game (issue 8; SPEC.md sections 0, 6 and 7).
+
+:func:`build_grid` turns a polygon P and a route (a tree, SPEC.md section 6) into the
+finite data the game of :mod:`proute.game.solve` runs on:
+
+Intruder states (cells)
+    A square grid of side ``h`` (the *resolution*) over the bounding box of P, every square
+    clipped to P; each connected part of a clipped square is one cell. The cells cover P.
+    Parts thinner than dust (area <= 1e-9 h^2) are dropped (a tolerance, like ``eps``).
+    A cell that no guard sample sees whole (see Visibility) is split into its four quarter
+    squares, clipped to it, up to ``max_split`` times (default 3, so down to h / 8): the
+    conservative game needs every cell seen whole by some sample, and cells straddling a
+    shadow boundary are not. Cells unseen after that stay (the conservative speed is then
+    unbounded: no finite guard speed is certified at this resolution).
+Guard states (samples)
+    Every route vertex, plus points every ``delta`` (at most) along every route edge; the
+    samples form a tree (the *sample tree*) whose edges are straight pieces of route edges.
+Time step
+    ``tau = m h / v_I``: in one step the intruder moves at most ``R_I = v_I tau = m h``,
+    ``m`` = ``intruder_reach`` cells (default 2). The guard moves at most ``v_g tau`` along
+    the tree; moving only between samples, its speed is quantised to about
+    ``delta / tau = v_I delta / (m h)`` (``v_I / 16`` with the defaults ``delta = h / 8``).
+Intruder moves
+    ``N_C(c)``: every cell meeting the component of ``(c + disc(R_I)) ∩ P`` that holds c.
+    That set contains every point reachable from c along a path of length <= R_I inside P
+    (geodesic reach), so it over-approximates the intruder's moves (the disc is a buffer
+    polygon with its radius enlarged so that it circumscribes the true disc).
+    ``N_E(c)``: the cells of ``N_C(c)`` whose squares' centres lie within ``R_I`` of the
+    centre of c's square: the intruder jumps between square centres, about as far as it can
+    run. ``N_E(c)`` is a subset of ``N_C(c)``.
+Visibility
+    ``sees_centre[g, c]``: sample g sees c's centre (the square's centre when it lies in the
+    cell, else a point on the cell's surface). ``sees_cell[g, c]``: g sees every vertex of c.
+    For a cell Q in P (a simple polygon, as P has no holes), seeing every vertex of Q means
+    seeing all of Q: every triangle abc of a triangulation of Q uses vertices of Q, the
+    closed triangles gab, gbc, gca have their boundaries in P, hence lie in P as P is simply
+    connected, so g sees every point of abc. The same argument shows that two samples of
+    one straight route edge that both see all of Q make every point between them see Q.
+    ``sees_reach[g, c]``: g sees every cell of ``N_C(c)``.
+
+Line of sight is the closed, ``eps``-tolerant predicate of SPEC.md section 0, evaluated
+for one sample against all targets at once by :func:`sees_many` (the batched form of
+:func:`proute.geometry.predicates.segment_in_polygon`; tested against it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+from scipy import sparse
+from scipy.sparse.csgraph import shortest_path
+
+from proute.errors import InvalidOption
+from proute.geometry import Environment
+from proute.geometry.predicates import cross2, point_segment_distance
+from proute.route import Route, TreeIndex
+
+__all__ = ["GameGrid", "PointSites", "build_grid", "classify_points", "sees_many"]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+
+#: Segments per quarter circle of the reach buffer; the radius is divided by
+#: cos(pi / (4 * _QUAD_SEGS)) so that the polygon circumscribes the true disc.
+_QUAD_SEGS = 16
+_DUST = 1e-9
+
+
+# ----------------------------------------------------------------------- line of sight
+@dataclass(frozen=True)
+class PointSites:
+    """Where points lie on the boundary of P: ``kind`` 0 interior, 1 vertex, 2 edge.
+
+    Attributes
+    ----------
+    kind
+        (m,) int8 codes.
+    index
+        (m,) vertex or edge index (0 for interior points).
+    """
+
+    kind: NDArray[np.int8]
+    index: IntArray
+
+
+def classify_points(env: Environment, points: FloatArray) -> PointSites:
+    """Boundary sites of points (within ``eps`` of a vertex, else of an edge).
+
+    Parameters
+    ----------
+    env
+        The environment.
+    points
+        (m, 2) points of P.
+
+    Returns
+    -------
+    PointSites
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    kind = np.zeros(len(pts), dtype=np.int8)
+    index = np.zeros(len(pts), dtype=np.int64)
+    if len(pts) == 0:
+        return PointSites(kind, index)
+    dv = np.hypot(
+        pts[:, None, 0] - env.vertices[None, :, 0], pts[:, None, 1] - env.vertices[None, :, 1]
+    )
+    at_vertex = dv.min(axis=1) <= env.eps
+    kind[at_vertex] = 1
+    index[at_vertex] = dv[at_vertex].argmin(axis=1)
+    rest = np.nonzero(~at_vertex)[0]
+    if rest.size:
+        de = point_segment_distance(pts[rest], env.starts, env.ends)
+        on_edge = de.min(axis=1) <= env.eps
+        kind[rest[on_edge]] = 2
+        index[rest[on_edge]] = de[on_edge].argmin(axis=1)
+    return PointSites(kind, index)
+
+
+@dataclass(frozen=True, eq=False)
+class _Cones:
+    """Per-vertex data for the local tests: outgoing and incoming unit edge directions."""
+
+    out_dir: FloatArray  # (n, 2) unit (v_{k+1} - v_k)
+    in_dir: FloatArray  # (n, 2) unit (v_{k-1} - v_k)
+    reflex: BoolArray  # (n,)
+
+    @classmethod
+    def of(cls, env: Environment) -> _Cones:
+        out_dir = env.ends - env.starts
+        out_dir = out_dir / np.hypot(out_dir[:, 0], out_dir[:, 1])[:, None]
+        in_dir = -np.roll(out_dir, 1, axis=0)
+        return cls(out_dir, in_dir, cross2(out_dir, in_dir) < -1e-12)
+
+    def contains(self, k: IntArray, d: FloatArray, tol: FloatArray) -> BoolArray:
+        """Whether unit directions ``d`` point into the closed interior cone at vertex k.
+
+        The interior cone at a vertex of a CCW polygon turns counter-clockwise from the
+        outgoing edge to the incoming one; a reflex cone is the complement of a convex
+        exterior cone.
+        """
+        ca = cross2(self.out_dir[k], d) >= -tol
+        cb = cross2(d, self.in_dir[k]) >= -tol
+        return np.where(self.reflex[k], ca | cb, ca & cb)
+
+    def edge_side(self, k: IntArray, d: FloatArray, tol: FloatArray) -> BoolArray:
+        """Whether directions ``d`` leave a point inside edge k into P (or along it)."""
+        return cross2(self.out_dir[k], d) >= -tol
+
+
+def _endpoint_ok(
+    cones: _Cones, sites: PointSites, rows: IntArray, d: FloatArray, tol: FloatArray
+) -> BoolArray:
+    """Local test at a segment endpoint on the boundary: direction ``d`` goes into P."""
+    ok = np.ones(len(rows), dtype=bool)
+    kind = sites.kind[rows]
+    idx = sites.index[rows]
+    v = kind == 1
+    if v.any():
+        ok[v] = cones.contains(idx[v], d[v], tol[v])
+    e = kind == 2
+    if e.any():
+        ok[e] = cones.edge_side(idx[e], d[e], tol[e])
+    return ok
+
+
+def sees_many(
+    env: Environment,
+    origin: FloatArray,
+    origin_site: PointSites,
+    targets: FloatArray,
+    target_sites: PointSites,
+    cones: _Cones | None = None,
+) -> BoolArray:
+    """Line of sight from one point of P to many (SPEC.md section 0), vectorised.
+
+    A closed segment from a point of P leaves P exactly where it (i) properly crosses an
+    edge, (ii) passes through a vertex with one of its two directions outside the vertex's
+    interior cone, or (iii) starts or ends on the boundary heading outside. All three are
+    tested for every target at once; only the polygon's n edges and vertices are scanned,
+    so the cost is O(m n) numpy work with no per-target Python.
+
+    Parameters
+    ----------
+    env
+        The environment.
+    origin
+        (2,) viewpoint in P; ``origin_site`` its :func:`classify_points` site (length 1).
+    targets
+        (m, 2) points of P; ``target_sites`` their sites.
+    cones
+        Cached per-vertex data (built when None).
+
+    Returns
+    -------
+    (m,) bool, True where the closed segment lies in P (tolerance ``eps``).
+    """
+    cones = cones or _Cones.of(env)
+    eps = env.eps
+    x = np.asarray(origin, dtype=float)
+    y = np.asarray(targets, dtype=float).reshape(-1, 2)
+    d = y - x
+    length = np.hypot(d[:, 0], d[:, 1])
+    far = length > eps
+    out = np.ones(len(y), dtype=bool)
+    if not far.any():
+        return out
+    rows = np.nonzero(far)[0]
+    u = d[rows] / length[rows, None]
+    ln = length[rows]
+    tol = eps / ln + 1e-12
+    a_rel = env.starts[None, :, :] - x  # (1, n, 2)
+    b_rel = env.ends[None, :, :] - x
+    side_a = u[:, None, 0] * a_rel[..., 1] - u[:, None, 1] * a_rel[..., 0]  # (m, n)
+    side_b = u[:, None, 0] * b_rel[..., 1] - u[:, None, 1] * b_rel[..., 0]
+    e = cones.out_dir  # unit edge directions
+    side_x = cross2(e, x[None, :] - env.starts)  # (n,)
+    y_rel = y[rows, None, :] - env.starts[None, :, :]
+    side_y = e[None, :, 0] * y_rel[..., 1] - e[None, :, 1] * y_rel[..., 0]
+    crosses = (((side_a > eps) & (side_b < -eps)) | ((side_a < -eps) & (side_b > eps))) & (
+        ((side_x[None, :] > eps) & (side_y < -eps)) | ((side_x[None, :] < -eps) & (side_y > eps))
+    )
+    ok = ~crosses.any(axis=1)
+    # (ii) vertices on the open segment
+    along = u[:, None, 0] * a_rel[..., 0] + u[:, None, 1] * a_rel[..., 1]
+    near = (np.abs(side_a) <= eps) & (along > eps) & (along < ln[:, None] - eps) & ok[:, None]
+    if near.any():
+        ti, vk = np.nonzero(near)
+        tol_v = tol[ti]
+        good = cones.contains(vk, u[ti], tol_v) & cones.contains(vk, -u[ti], tol_v)
+        bad_rows = np.unique(ti[~good])
+        ok[bad_rows] = False
+    # (iii) endpoints on the boundary
+    if origin_site.kind[0] != 0:
+        ok &= _endpoint_ok(cones, origin_site, np.zeros(len(rows), dtype=np.int64), u, tol)
+    on_boundary = target_sites.kind[rows] != 0
+    if on_boundary.any():
+        sub = np.nonzero(on_boundary)[0]
+        ok[sub] &= _endpoint_ok(cones, target_sites, rows[sub], -u[sub], tol[sub])
+    out[rows] = ok
+    return out
+
+
+# -------------------------------------------------------------------------- the grid
+@dataclass(frozen=True, eq=False)
+class GameGrid:
+    """The game's finite data (module docstring; issue 8).
+
+    Attributes
+    ----------
+    env, route
+        The polygon and the route.
+    resolution
+        h, the side of the grid squares.
+    intruder_speed
+        v_I.
+    intruder_reach
+        m: the intruder moves at most ``m h`` per step.
+    tau
+        Time step ``m h / v_I``.
+    guard_step
+        delta: the largest spacing of guard samples along a route edge.
+    cells
+        (C,) shapely polygons, the intruder states.
+    squares, sides
+        (C, 2) centres and (C,) sides of the squares the cells were clipped from.
+    centres
+        (C, 2) the points the estimate looks at.
+    samples
+        (G, 2) guard positions; the first ``route.n_vertices`` are the route's vertices.
+    sample_edges
+        (G - 1, 2) sample-tree edges (a forest edge list when the route is a forest).
+    sample_route_edge
+        (G,) route edge holding each sample (-1 for route vertices).
+    distances
+        (G, G) tree distances between samples.
+    sees_centre, sees_cell, sees_reach
+        (G, C) visibility tables (module docstring).
+    reach_conservative, reach_estimate
+        (C, C) CSR boolean matrices of N_C and N_E (diagonal included).
+    seconds
+        Time to build.
+    """
+
+    env: Environment
+    route: Route
+    resolution: float
+    intruder_speed: float
+    intruder_reach: float
+    tau: float
+    guard_step: float
+    cells: NDArray[np.object_]
+    squares: FloatArray
+    sides: FloatArray
+    centres: FloatArray
+    samples: FloatArray
+    sample_edges: IntArray
+    sample_route_edge: IntArray
+    distances: FloatArray
+    sees_centre: BoolArray
+    sees_cell: BoolArray
+    sees_reach: BoolArray
+    reach_conservative: sparse.csr_array
+    reach_estimate: sparse.csr_array
+    seconds: float
+
+    @property
+    def n_cells(self) -> int:
+        """C, the number of intruder states."""
+        return len(self.cells)
+
+    @property
+    def n_samples(self) -> int:
+        """G, the number of guard states."""
+        return len(self.samples)
+
+    @cached_property
+    def sample_tree(self) -> TreeIndex:
+        """Path queries on the sample tree."""
+        d = self.samples[self.sample_edges[:, 1]] - self.samples[self.sample_edges[:, 0]]
+        return TreeIndex(self.n_samples, self.sample_edges, np.hypot(d[:, 0], d[:, 1]))
+
+    @cached_property
+    def _cell_tree(self) -> shapely.STRtree:
+        return shapely.STRtree(self.cells)
+
+    def locate(self, point: Any) -> int:
+        """The cell holding ``point`` (the nearest cell for a point just outside all).
+
+        Parameters
+        ----------
+        point
+            (2,) a point of P.
+
+        Returns
+        -------
+        Cell index (the lowest one when the point lies on a shared side).
+        """
+        p = shapely.Point(np.asarray(point, dtype=float))
+        hits = self._cell_tree.query(p, predicate="intersects")
+        if len(hits):
+            return int(np.min(hits))
+        return int(self._cell_tree.nearest(p))
+
+    def nearest_sample(self, point: Any) -> int:
+        """The guard sample nearest (Euclidean) to ``point``."""
+        d = self.samples - np.asarray(point, dtype=float)
+        return int(np.argmin(np.hypot(d[:, 0], d[:, 1])))
+
+
+def _grid_cells(env: Environment, h: float) -> tuple[NDArray[np.object_], FloatArray, FloatArray]:
+    """Cells (clipped squares, split into parts), their squares' centres and sides."""
+    x0, y0, x1, y1 = env.bounds
+    nx = max(1, math.ceil((x1 - x0) / h - 1e-9))
+    ny = max(1, math.ceil((y1 - y0) / h - 1e-9))
+    ox = x0 - 0.5 * (nx * h - (x1 - x0))
+    oy = y0 - 0.5 * (ny * h - (y1 - y0))
+    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    centres = np.stack([ox + (ii.ravel() + 0.5) * h, oy + (jj.ravel() + 0.5) * h], axis=1)
+    return _clip_squares(env, centres, np.full(len(centres), h), None, h)
+
+
+def _clip_squares(
+    env: Environment,
+    centres: FloatArray,
+    sides: FloatArray,
+    within: NDArray[np.object_] | None,
+    h: float,
+) -> tuple[NDArray[np.object_], FloatArray, FloatArray]:
+    """Squares clipped to P (or to ``within``), split into parts; dust dropped."""
+    half = 0.5 * sides
+    boxes = shapely.box(
+        centres[:, 0] - half, centres[:, 1] - half, centres[:, 0] + half, centres[:, 1] + half
+    )
+    clipped = shapely.intersection(boxes, env.shape if within is None else within)
+    parts, owner = shapely.get_parts(clipped, return_index=True)
+    keep = (shapely.get_type_id(parts) == 3) & (shapely.area(parts) > _DUST * h * h)
+    return parts[keep], centres[owner[keep]], sides[owner[keep]]
+
+
+def _cell_centres(cells: NDArray[np.object_], nominal: FloatArray) -> FloatArray:
+    """The square's centre when it lies in the cell, else a point on the cell's surface."""
+    centre = nominal.copy()
+    inside = shapely.intersects_xy(cells, centre[:, 0], centre[:, 1])
+    if not inside.all():
+        centre[~inside] = shapely.get_coordinates(shapely.point_on_surface(cells[~inside]))
+    return centre
+
+
+def _split(
+    env: Environment, cells: NDArray[np.object_], nominal: FloatArray, sides: FloatArray, h: float
+) -> tuple[NDArray[np.object_], FloatArray, FloatArray]:
+    """Each cell's four quarter squares clipped to the cell."""
+    quarter = np.array([[-1, -1], [1, -1], [-1, 1], [1, 1]], dtype=float) * 0.25
+    centres = (nominal[:, None, :] + quarter[None, :, :] * sides[:, None, None]).reshape(-1, 2)
+    within = np.repeat(cells, 4)
+    return _clip_squares(env, centres, np.repeat(0.5 * sides, 4), within, h)
+
+
+def _cell_vertices(cells: NDArray[np.object_], tol: float) -> tuple[FloatArray, sparse.csr_array]:
+    """Distinct cell vertices and the (C, P) incidence matrix cell -> its vertices."""
+    coords, owner = shapely.get_coordinates(shapely.get_exterior_ring(cells), return_index=True)
+    # drop each ring's closing point
+    last = np.r_[owner[1:] != owner[:-1], True]
+    coords, owner = coords[~last], owner[~last]
+    keys = np.round(coords / tol).astype(np.int64)
+    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    points = coords[first]
+    inc = sparse.csr_array(
+        (np.ones(len(owner), dtype=np.float32), (owner, inverse.ravel())),
+        shape=(len(cells), len(points)),
+    )
+    inc.sum_duplicates()
+    inc.data[:] = 1.0
+    return points, inc
+
+
+def _reach_conservative(
+    env: Environment, cells: NDArray[np.object_], radius: float
+) -> sparse.csr_array:
+    """N_C: cells meeting the component of (c + disc(radius)) ∩ P holding c."""
+    grown = radius / math.cos(math.pi / (4 * _QUAD_SEGS)) * (1 + 1e-9) + env.eps
+    buf = shapely.intersection(shapely.buffer(cells, grown, quad_segs=_QUAD_SEGS), env.shape)
+    parts, owner = shapely.get_parts(buf, return_index=True)
+    poly = shapely.get_type_id(parts) == 3
+    parts, owner = parts[poly], owner[poly]
+    own = shapely.intersects(parts, cells[owner])
+    parts, owner = parts[own], owner[own]
+    tree = shapely.STRtree(cells)
+    src, dst = tree.query(parts, predicate="intersects")
+    rows = np.r_[owner[src], np.arange(len(cells))]
+    cols = np.r_[dst, np.arange(len(cells))]
+    mat = sparse.csr_array(
+        (np.ones(len(rows), dtype=np.float32), (rows, cols)), shape=(len(cells), len(cells))
+    )
+    mat.sum_duplicates()
+    mat.data[:] = 1.0
+    return mat
+
+
+def _reach_estimate(
+    conservative: sparse.csr_array, nominal: FloatArray, reach: float
+) -> sparse.csr_array:
+    """N_E: the cells of N_C whose squares' centres lie within ``reach``."""
+    coo = conservative.tocoo()
+    diff = nominal[coo.row] - nominal[coo.col]
+    keep = (diff[:, 0] ** 2 + diff[:, 1] ** 2) <= reach * reach * (1 + 1e-9)
+    mat = sparse.csr_array(
+        (coo.data[keep], (coo.row[keep], coo.col[keep])), shape=conservative.shape
+    )
+    return mat
+
+
+def _samples(route: Route, delta: float) -> tuple[FloatArray, IntArray, IntArray]:
+    """Route vertices plus points every <= delta along each edge; the sample tree."""
+    pts = [route.vertices]
+    edges: list[IntArray] = []
+    owner = [np.full(route.n_vertices, -1, dtype=np.int64)]
+    nxt = route.n_vertices
+    for k, ((a, b), length) in enumerate(zip(route.edges, route.edge_lengths, strict=True)):
+        m = max(1, math.ceil(length / delta - 1e-9))
+        if m == 1:
+            edges.append(np.array([[a, b]], dtype=np.int64))
+            continue
+        t = np.arange(1, m) / m
+        pa, pb = route.vertices[a], route.vertices[b]
+        pts.append(pa + t[:, None] * (pb - pa))
+        ids = np.arange(nxt, nxt + m - 1, dtype=np.int64)
+        owner.append(np.full(m - 1, k, dtype=np.int64))
+        chain = np.r_[a, ids, b]
+        edges.append(np.stack([chain[:-1], chain[1:]], axis=1))
+        nxt += m - 1
+    sample_edges = np.vstack(edges) if edges else np.zeros((0, 2), dtype=np.int64)
+    return np.vstack(pts), sample_edges, np.concatenate(owner)
+
+
+def _tree_distances(samples: FloatArray, sample_edges: IntArray) -> FloatArray:
+    g = len(samples)
+    if len(sample_edges) == 0:
+        return np.zeros((g, g))
+    d = samples[sample_edges[:, 1]] - samples[sample_edges[:, 0]]
+    w = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-300)  # csgraph drops explicit zeros
+    graph = sparse.csr_array((w, (sample_edges[:, 0], sample_edges[:, 1])), shape=(g, g))
+    return shortest_path(graph, method="D", directed=False)
+
+
+def _visibility(env: Environment, samples: FloatArray, targets: FloatArray) -> BoolArray:
+    """(G, T) line of sight from every sample to every target."""
+    cones = _Cones.of(env)
+    s_sites = classify_points(env, samples)
+    t_sites = classify_points(env, targets)
+    out = np.empty((len(samples), len(targets)), dtype=bool)
+    for g in range(len(samples)):
+        site = PointSites(s_sites.kind[g : g + 1], s_sites.index[g : g + 1])
+        out[g] = sees_many(env, samples[g], site, targets, t_sites, cones)
+    return out
+
+
+def _cell_visibility(
+    env: Environment, samples: FloatArray, cells: NDArray[np.object_], centres: FloatArray, h: float
+) -> tuple[BoolArray, BoolArray]:
+    """(G, C) tables: sample sees the cell's centre; sample sees every vertex of the cell."""
+    corners, incidence = _cell_vertices(cells, max(env.eps, 1e-12 * h))
+    vis = _visibility(env, samples, np.vstack([centres, corners]))
+    counts = np.asarray(incidence.sum(axis=1)).ravel()
+    seen = (incidence @ vis[:, len(centres) :].T.astype(np.float32)).T
+    return vis[:, : len(centres)], seen >= counts[None, :] - 0.5
+
+
+def build_grid(
+    env: Environment,
+    route: Route,
+    *,
+    resolution: float | None = None,
+    intruder_speed: float = 1.0,
+    intruder_reach: float = 2.0,
+    guard_step: float | None = None,
+    max_split: int = 3,
+) -> GameGrid:
+    """Discretise P and the route for the game (module docstring; issue 8).
+
+    Parameters
+    ----------
+    env
+        The environment.
+    route
+        The guard's route (a tree of straight edges in P).
+    resolution
+        h (default ``diam / 40``).
+    intruder_speed
+        v_I > 0.
+    intruder_reach
+        m > 0: the intruder moves up to ``m h`` per step (``tau = m h / v_I``).
+    guard_step
+        delta: the largest sample spacing along route edges (default ``h / 8``).
+    max_split
+        A cell that no sample sees whole is split into quarters, up to this depth.
+
+    Returns
+    -------
+    GameGrid
+
+    Raises
+    ------
+    InvalidOption
+        For non-positive or non-finite numbers, or an empty route.
+    """
+    import time
+
+    start = time.perf_counter()
+    h = env.diam / 40.0 if resolution is None else float(resolution)
+    delta = h / 8.0 if guard_step is None else float(guard_step)
+    for name, value in (
+        ("resolution", h),
+        ("intruder_speed", intruder_speed),
+        ("intruder_reach", intruder_reach),
+        ("guard_step", delta),
+    ):
+        if not (math.isfinite(value) and value > 0):
+            raise InvalidOption(f"{name} must be a positive number, got {value}", field=name)
+    if route.n_vertices == 0:
+        raise InvalidOption("the route has no vertex", field="route")
+    samples, sample_edges, owner = _samples(route, delta)
+    distances = _tree_distances(samples, sample_edges)
+    cells, nominal, sides = _grid_cells(env, h)
+    done: list[tuple[NDArray[np.object_], FloatArray, FloatArray, BoolArray, BoolArray]] = []
+    for depth in range(max_split + 1):
+        centres = _cell_centres(cells, nominal)
+        sees_centre, sees_cell = _cell_visibility(env, samples, cells, centres, h)
+        seen = sees_cell.any(axis=0) | (depth == max_split)
+        done.append(
+            (cells[seen], nominal[seen], sides[seen], sees_centre[:, seen], sees_cell[:, seen])
+        )
+        if seen.all():
+            break
+        cells, nominal, sides = _split(env, cells[~seen], nominal[~seen], sides[~seen], h)
+    cells = np.concatenate([d[0] for d in done])
+    nominal = np.vstack([d[1] for d in done])
+    sides = np.concatenate([d[2] for d in done])
+    centres = _cell_centres(cells, nominal)
+    sees_centre = np.hstack([d[3] for d in done])
+    sees_cell = np.hstack([d[4] for d in done])
+    reach = intruder_reach * h
+    n_c = _reach_conservative(env, cells, reach)
+    n_e = _reach_estimate(n_c, nominal, reach)
+    hidden = n_c @ (~sees_cell).T.astype(np.float32)  # (C, G): unseen cells of N_C(c)
+    sees_reach = (hidden < 0.5).T
+    return GameGrid(
+        env=env,
+        route=route,
+        resolution=h,
+        intruder_speed=float(intruder_speed),
+        intruder_reach=float(intruder_reach),
+        tau=reach / intruder_speed,
+        guard_step=delta,
+        cells=cells,
+        squares=nominal,
+        sides=sides,
+        centres=centres,
+        samples=samples,
+        sample_edges=sample_edges,
+        sample_route_edge=owner,
+        distances=distances,
+        sees_centre=np.ascontiguousarray(sees_centre),
+        sees_cell=np.ascontiguousarray(sees_cell),
+        sees_reach=np.ascontiguousarray(sees_reach),
+        reach_conservative=n_c,
+        reach_estimate=n_e,
+        seconds=time.perf_counter() - start,
+    )
