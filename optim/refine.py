@@ -1,0 +1,790 @@
+"""The refiner: minimise v' of a plan's route with CasADi (SPEC.md section 9; issue 4).
+
+Trust region with convex inner problems. Each outer iteration:
+
+1. from the current route X_k compute the exact pair table (SPEC.md section 7): D_ij,
+   L_ij, v';
+2. build a safe corridor K_e inside P around every tree edge (:mod:`optim.corridor`),
+   with trust-box half-width Delta;
+3. solve with ipopt (CasADi ``nlpsol`` over SX, built once per outer iteration)::
+
+       min  tau + rho |z - z_k|^2 (+ w * mean L_ij over unbounded pairs, see below)
+       s.t. v_I L_ij(X(z)) / (D_ij v'_k) <= tau   for every pair with 0 < D_ij < inf
+            both endpoints of every edge in its K_e
+            |z - z_k|_inf <= Delta (trust box; for a sliding point along its cut)
+            coverage points p = v + t (h - v), t in [0, 1], on their essential cut
+            other representatives in R(v): two wedge half-planes at v, and the point in
+            a safe corridor around the segment [v, p] (so that v sees it)
+
+   with D_ij held fixed at X_k and smoothed norms sqrt(|d|^2 + eps_s^2); the problem is
+   convex, the small proximal term rho keeps ipopt's iteration count low;
+4. the candidate is checked exactly (every edge with ``env.segment_in_polygon``, every
+   representative in R(v), no newly seen reflex vertex without a representative) and its
+   exact v' recomputed; it is accepted only if it is better, else Delta is halved (the
+   same solver is re-used, only the bounds change). A failed ipopt solve is a rejected
+   step, never an exception.
+
+Unbounded pairs (v'_ij = inf, D_ij = 0 < L_ij): they are attacked first. Their D_ij is 0
+so they cannot enter the epigraph; instead the objective adds the mean length of their
+tree paths (a shorter path sweeps a smaller union of shadows, SPEC.md section 4, which is
+what separates R'_ij(p_i) from R'_ij(p_j)), while the finite pairs stay bounded by tau.
+A step is accepted when it lowers the pair (number of unbounded pairs, largest finite
+v'_ij) lexicographically. What remains unbounded is reported.
+
+Acceptance is by the exact v', so the returned route never has a larger v' than the
+input, never leaves P, keeps the topology, keeps every coverage point on its cut and
+every representative in R(v).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+from scipy.optimize import linprog
+
+from optim.corridor import Corridor, CorridorBuilder
+from proute.geometry import Environment
+from proute.pipeline import Plan, Stage
+from proute.route import Route
+from proute.speeds import SpeedReport, compute_speeds
+
+__all__ = ["RefineOptions", "refine"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RefineOptions:
+    """Numerical settings of the refiner (all lengths relative to diam(P)).
+
+    Attributes
+    ----------
+    initial_radius, min_radius, max_radius
+        Trust-box half-width Delta: start, stop below, cap.
+    rel_tol
+        Stop when an accepted step gains less than this relative decrease of v'.
+    proximal
+        rho of the proximal term rho |z - z_k|^2.
+    smoothing
+        eps_s of the smoothed norms sqrt(|d|^2 + eps_s^2).
+    margin
+        Corridor and wedge half-planes are tightened by this much (where there is room)
+        so that ipopt's tiny constraint violations never put an edge outside P.
+    unbounded_weight
+        Weight of the mean path length of unbounded pairs in the objective.
+    ipopt
+        Extra ipopt options (e.g. ``{"max_iter": 1}``), merged over the defaults.
+    """
+
+    initial_radius: float = 0.05
+    min_radius: float = 1e-5
+    max_radius: float = 0.5
+    rel_tol: float = 1e-4
+    proximal: float = 0.1
+    smoothing: float = 1e-4
+    margin: float = 1e-7
+    unbounded_weight: float = 1.0
+    ipopt: Mapping[str, Any] | None = None
+
+
+#: ipopt settings: quiet (issue 4), bounded work per inner solve. Measured on shared
+#: polygons of 20-40 vertices: the adaptive barrier update and eps_s = 1e-4 (scaled) cut
+#: the inner iterations from 100-300 (many hitting max_iter) to about 20-60.
+IPOPT_DEFAULTS: dict[str, Any] = {
+    "print_level": 0,
+    "sb": "yes",
+    "max_iter": 300,
+    "tol": 1e-9,
+    "mu_strategy": "adaptive",
+}
+
+
+# ----------------------------------------------------------------------------- scoring
+@dataclass(frozen=True)
+class _Score:
+    """Exact evaluation of a route: the acceptance key and its speed report."""
+
+    speeds: SpeedReport
+    n_unbounded: int
+    finite_max: float
+
+    @property
+    def key(self) -> tuple[int, float]:
+        return (self.n_unbounded, self.finite_max)
+
+
+def _score(env: Environment, route: Route, v_i: float, unserved: tuple[int, ...]) -> _Score:
+    speeds = compute_speeds(env, route, intruder_speed=v_i, unserved=unserved)
+    finite = [p.speed for p in speeds.pairs if math.isfinite(p.speed)]
+    n_inf = sum(1 for p in speeds.pairs if math.isinf(p.speed))
+    return _Score(speeds, n_inf, max(finite, default=0.0))
+
+
+def _better(new: _Score, old: _Score) -> bool:
+    if new.n_unbounded != old.n_unbounded:
+        return new.n_unbounded < old.n_unbounded
+    return new.finite_max < old.finite_max * (1.0 - 1e-12)
+
+
+# ----------------------------------------------------------------------------- layout
+@dataclass(frozen=True)
+class _Layout:
+    """How route vertices map to optimisation variables z (scaled coordinates).
+
+    ``kind[i]`` is ``"fixed"``, ``"free"`` (two variables) or ``"slide"`` (one variable t,
+    position ``base[i] + t * direction[i]``).
+    """
+
+    kind: tuple[str, ...]
+    offset: tuple[int, ...]
+    base: FloatArray
+    direction: FloatArray
+    n_var: int
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """Scaled coordinates x~ = (x - origin) / scale (scale = diam(P))."""
+
+    origin: FloatArray
+    scale: float
+
+    def to_scaled(self, x: FloatArray) -> FloatArray:
+        return (np.asarray(x, dtype=float) - self.origin) / self.scale
+
+    def to_user(self, x: FloatArray) -> FloatArray:
+        return self.origin + self.scale * np.asarray(x, dtype=float)
+
+
+def _base_roles(
+    env: Environment, route: Route, slide: bool
+) -> tuple[dict[int, int], set[int], list[tuple[int, int]]]:
+    """Sliding coverage vertices, fixed vertices, and (rep vertex, reflex vertex) needing R(v).
+
+    Returns
+    -------
+    slide_cut
+        vertex -> essential cut id along which it slides.
+    fixed
+        vertices that do not move.
+    star
+        (vertex, reflex vertex) pairs whose R(v) membership needs explicit constraints.
+    """
+    cuts = env.essential_cuts
+    on_cuts: dict[int, list[int]] = {}
+    for cid, vertex in route.coverage.items():
+        on_cuts.setdefault(vertex, []).append(cid)
+    fixed: set[int] = set()
+    slide_cut: dict[int, int] = {}
+    if not slide:
+        fixed |= set(route.protected)
+    for vertex, cids in on_cuts.items():
+        if vertex in fixed:
+            continue
+        if len(cids) > 1 or cuts[cids[0]].length <= env.eps:
+            fixed.add(vertex)
+        else:
+            slide_cut[vertex] = cids[0]
+    star: list[tuple[int, int]] = []
+    for rep in route.representatives:
+        if rep.vertex in fixed:
+            continue
+        cid = slide_cut.get(rep.vertex)
+        if cid is not None and cuts[cid].vertex == rep.reflex_vertex:
+            continue  # every point of a cut of v lies in R(v) (SPEC.md section 2)
+        star.append((rep.vertex, rep.reflex_vertex))
+    return slide_cut, fixed, star
+
+
+def _layout(
+    env: Environment, route: Route, frame: _Frame, slide_cut: dict[int, int], fixed: set[int]
+) -> _Layout:
+    n = route.n_vertices
+    kind: list[str] = []
+    offset: list[int] = []
+    base = np.zeros((n, 2))
+    direction = np.zeros((n, 2))
+    n_var = 0
+    for i in range(n):
+        offset.append(n_var)
+        if i in fixed:
+            kind.append("fixed")
+        elif i in slide_cut:
+            seg = env.essential_cuts[slide_cut[i]].segment
+            base[i] = frame.to_scaled(seg[0])
+            direction[i] = (seg[1] - seg[0]) / frame.scale
+            kind.append("slide")
+            n_var += 1
+        else:
+            kind.append("free")
+            n_var += 2
+    return _Layout(tuple(kind), tuple(offset), base, direction, n_var)
+
+
+def _initial_z(layout: _Layout, route: Route, frame: _Frame) -> FloatArray:
+    z = np.zeros(layout.n_var)
+    scaled = frame.to_scaled(route.vertices)
+    for i, kind in enumerate(layout.kind):
+        o = layout.offset[i]
+        if kind == "free":
+            z[o : o + 2] = scaled[i]
+        elif kind == "slide":
+            d = layout.direction[i]
+            z[o] = float(np.clip((scaled[i] - layout.base[i]) @ d / (d @ d), 0.0, 1.0))
+    return z
+
+
+def _trust_bounds(layout: _Layout, z: FloatArray, delta: float) -> tuple[FloatArray, FloatArray]:
+    lo = np.empty_like(z)
+    hi = np.empty_like(z)
+    for i, kind in enumerate(layout.kind):
+        o = layout.offset[i]
+        if kind == "free":
+            lo[o : o + 2] = z[o : o + 2] - delta
+            hi[o : o + 2] = z[o : o + 2] + delta
+        elif kind == "slide":
+            step = delta / float(np.hypot(*layout.direction[i]))
+            lo[o] = max(0.0, z[o] - step)
+            hi[o] = min(1.0, z[o] + step)
+    return lo, hi
+
+
+def _positions_from_z(
+    layout: _Layout,
+    z: FloatArray,
+    route: Route,
+    frame: _Frame,
+    env: Environment,
+    slide_cut: dict[int, int],
+) -> FloatArray:
+    """User-coordinate vertices for z; fixed vertices keep their exact input values."""
+    out = np.array(route.vertices, dtype=float)
+    for i, kind in enumerate(layout.kind):
+        o = layout.offset[i]
+        if kind == "free":
+            out[i] = frame.to_user(z[o : o + 2])
+        elif kind == "slide":
+            seg = env.essential_cuts[slide_cut[i]].segment
+            t = float(np.clip(z[o], 0.0, 1.0))
+            out[i] = seg[0] + t * (seg[1] - seg[0])
+    return out
+
+
+# ----------------------------------------------------------------------- inner problem
+@dataclass(frozen=True)
+class _Inner:
+    """One built inner problem (re-used while only the trust radius changes)."""
+
+    solver: ca.Function
+    layout: _Layout
+    z_k: FloatArray
+    affine: list[tuple[list[int], FloatArray, float]]
+    n_pair: int
+    tau0: float
+    n_pinned: int
+
+
+#: Rows whose coefficients are all below this (scaled units) are constant in z.
+_CONSTANT_ROW = 1e-12
+
+
+def _affine_rows(
+    layout: _Layout, rows: list[tuple[int, FloatArray, float]]
+) -> tuple[list[tuple[list[int], FloatArray, float]], list[int]]:
+    """Each half-plane row n . x~(vertex) <= c as (variable ids, coefficients, constant)."""
+    out = []
+    kept = []
+    for r, (vertex, n, c) in enumerate(rows):
+        kind = layout.kind[vertex]
+        o = layout.offset[vertex]
+        if kind == "free":
+            coef, const = np.asarray(n, dtype=float), -c
+        elif kind == "slide":
+            coef = np.array([float(n @ layout.direction[vertex])])
+            const = float(n @ layout.base[vertex]) - c
+        else:
+            continue
+        if np.max(np.abs(coef)) <= _CONSTANT_ROW:
+            # a cut along the row's line: the row does not depend on t and holds at z_k
+            continue
+        out.append(([o, o + 1] if kind == "free" else [o], coef, const))
+        kept.append(r)
+    return out, kept
+
+
+def _room(
+    affine: list[tuple[list[int], FloatArray, float]],
+    lo: FloatArray,
+    hi: FloatArray,
+    cap: float,
+) -> dict[tuple[int, ...], tuple[list[int], float]]:
+    """Per vertex (its variable ids): its rows and the room left by them in the trust box.
+
+    Every row involves one vertex, so room is decided per vertex: the largest common
+    slack s <= cap of its rows over its trust box (a tiny LP; 0 when none).
+    """
+    by_ids: dict[tuple[int, ...], list[int]] = {}
+    for r, (ids, _, _) in enumerate(affine):
+        by_ids.setdefault(tuple(ids), []).append(r)
+    out = {}
+    for ids, rows in by_ids.items():
+        cols = list(ids)
+        a_ub = np.array([np.append(affine[r][1], 1.0) for r in rows])
+        b_ub = np.array([-affine[r][2] for r in rows])
+        bounds = [(lo[c], hi[c]) for c in cols] + [(None, cap)]
+        cost = np.zeros(len(cols) + 1)
+        cost[-1] = -1.0
+        res = linprog(cost, A_ub=a_ub, b_ub=b_ub, bounds=bounds, method="highs")
+        out[ids] = (rows, max(0.0, float(-res.fun)) if res.status == 0 else 0.0)
+    return out
+
+
+def _margins(
+    affine: list[tuple[list[int], FloatArray, float]],
+    lo: FloatArray,
+    hi: FloatArray,
+    margin: float,
+) -> FloatArray:
+    """Per-row tightening: ``min(margin, room / 2)`` of the row's vertex (see :func:`_room`)."""
+    out = np.zeros(len(affine))
+    for rows, room in _room(affine, lo, hi, margin).values():
+        out[rows] = min(margin, 0.5 * room)
+    return out
+
+
+def _pinned(
+    layout: _Layout,
+    affine: list[tuple[list[int], FloatArray, float]],
+    z_k: FloatArray,
+    delta: float,
+    margin: float,
+) -> set[int]:
+    """Vertices whose rows leave (almost) no room: held fixed for this outer iteration.
+
+    A vertex pinned between opposite walls (a tree edge grazing reflex vertices on both
+    sides, a representative on its wedge ray with an edge along it) cannot take the
+    margin, and ipopt's tiny violations would then put it outside P by more than eps.
+    """
+    lo, hi = _trust_bounds(layout, z_k, delta)
+    first = {layout.offset[i]: i for i, kind in enumerate(layout.kind) if kind != "fixed"}
+    return {
+        first[ids[0]]
+        for ids, (_, room) in _room(affine, lo, hi, margin).items()
+        if room < 1e-3 * margin
+    }
+
+
+def _build_inner(
+    layout: _Layout,
+    z_k: FloatArray,
+    route: Route,
+    frame: _Frame,
+    rows: list[tuple[int, FloatArray, float]],
+    pair_paths: list[tuple[list[int], float]],
+    unbounded_paths: list[list[int]],
+    options: RefineOptions,
+) -> tuple[ca.Function, list[tuple[list[int], FloatArray, float]], float]:
+    """The SX nlpsol of step 3 (SPEC.md section 9) for the current route."""
+    z = ca.SX.sym("z", layout.n_var)
+    tau = ca.SX.sym("tau")
+    scaled = frame.to_scaled(route.vertices)
+    pos: list[Any] = []
+    for i, kind in enumerate(layout.kind):
+        o = layout.offset[i]
+        if kind == "free":
+            pos.append(z[o : o + 2])
+        elif kind == "slide":
+            pos.append(ca.DM(layout.base[i]) + z[o] * ca.DM(layout.direction[i]))
+        else:
+            pos.append(ca.DM(scaled[i]))
+    eps2 = options.smoothing**2
+    edge_len = []
+    for a, b in route.edges.tolist():
+        d = pos[b] - pos[a]
+        edge_len.append(ca.sqrt(ca.dot(d, d) + eps2))
+    affine, _ = _affine_rows(layout, rows)
+    g: list[Any] = []
+    for ids, a, const in affine:
+        g.append(ca.dot(ca.DM(a), z[ids]) + const)
+    for edges, coef in pair_paths:
+        g.append(coef * ca.sum1(ca.vertcat(*[edge_len[e] for e in edges])) - tau)
+    z_ref = ca.DM(z_k)
+    f = tau + options.proximal * ca.sumsqr(z - z_ref)
+    if unbounded_paths:
+        lengths = [ca.sum1(ca.vertcat(*[edge_len[e] for e in edges])) for edges in unbounded_paths]
+        f = f + options.unbounded_weight * ca.sum1(ca.vertcat(*lengths)) / len(lengths)
+    ipopt = {**IPOPT_DEFAULTS, **dict(options.ipopt or {})}
+    opts = {"print_time": 0, **{f"ipopt.{k}": v for k, v in ipopt.items()}}
+    nlp = {"x": ca.vertcat(z, tau), "f": f, "g": ca.vertcat(*g) if g else ca.SX(0, 1)}
+    solver = ca.nlpsol("refine_inner", "ipopt", nlp, opts)
+    tau0 = 0.0
+    zk_scaled = scaled
+    for edges, coef in pair_paths:
+        length = 0.0
+        for e in edges:
+            a, b = route.edges[e]
+            length += math.sqrt(float(np.sum((zk_scaled[b] - zk_scaled[a]) ** 2)) + eps2)
+        tau0 = max(tau0, coef * length)
+    return solver, affine, tau0
+
+
+# ----------------------------------------------------------------------- constraints
+def _corridor_rows(
+    corridors: list[Corridor], route: Route, frame: _Frame
+) -> list[tuple[int, FloatArray, float]]:
+    """Rows (vertex, normal, scaled offset): both endpoints of every edge in its K_e."""
+    rows = []
+    for corridor, (a, b) in zip(corridors, route.edges.tolist(), strict=True):
+        for n, c in zip(corridor.normals, corridor.offsets, strict=True):
+            c_scaled = float((c - n @ frame.origin) / frame.scale)
+            rows.append((a, n, c_scaled))
+            rows.append((b, n, c_scaled))
+    return rows
+
+
+def _star_rows(
+    env: Environment,
+    route: Route,
+    frame: _Frame,
+    star: list[tuple[int, int]],
+    builder: CorridorBuilder,
+    delta_user: float,
+) -> tuple[list[tuple[int, FloatArray, float]], set[int]]:
+    """Rows keeping representative points in R(v): wedge + a visibility corridor from v.
+
+    Returns the rows and the vertices whose visibility corridor is frozen.
+    """
+    rows: list[tuple[int, FloatArray, float]] = []
+    frozen: set[int] = set()
+    if not star:
+        return rows, frozen
+    segments = np.array([[env.vertices[k], route.vertices[vertex]] for vertex, k in star])
+    corridors = builder.corridors(segments, delta_user)
+    for (vertex, k), corridor in zip(star, corridors, strict=True):
+        if corridor.frozen:
+            frozen.add(vertex)
+            continue
+        v = env.vertices[k]
+        d_plus, d_minus = env.wedge_directions(k)
+        mid = d_plus + d_minus
+        for d in (d_plus, d_minus):
+            sign = np.sign(d[0] * mid[1] - d[1] * mid[0])
+            # in the wedge: sign * cross(d, x - v) >= 0, i.e. n . x <= n . v
+            n = -sign * np.array([-d[1], d[0]])
+            rows.append((vertex, n, float((n @ v - n @ frame.origin) / frame.scale)))
+        for n, c in zip(corridor.normals, corridor.offsets, strict=True):
+            rows.append((vertex, n, float((c - n @ frame.origin) / frame.scale)))
+    return rows, frozen
+
+
+def _pair_data(
+    route: Route, speeds: SpeedReport, frame: _Frame, v_i: float, v_ref: float
+) -> tuple[list[tuple[list[int], float]], list[list[int]]]:
+    """Epigraph rows (path edges, coefficient) for finite pairs; paths of unbounded ones."""
+    edge_id = {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(route.edges.tolist())}
+    reps = route.representatives
+    finite: list[tuple[list[int], float]] = []
+    unbounded: list[list[int]] = []
+    for row in speeds.pairs:
+        if row.distance is None or row.speed == 0.0:
+            continue
+        path = route.index.path(reps[row.i].vertex, reps[row.j].vertex)
+        edges = [edge_id[(min(a, b), max(a, b))] for a, b in itertools.pairwise(path)]
+        if not edges:
+            continue
+        if math.isinf(row.speed):
+            unbounded.append(edges)
+        else:
+            finite.append((edges, v_i * frame.scale / (row.distance * v_ref)))
+    return finite, unbounded
+
+
+# ------------------------------------------------------------------------ verification
+def _unseen_watch(env: Environment, route: Route, unserved: tuple[int, ...]) -> list[Any]:
+    """Vis polygons of reflex vertices without a representative that the route does not see.
+
+    A refined route must keep not seeing them (SPEC.md section 6: every reflex vertex the
+    route sees needs a representative).
+    """
+    represented = {r.reflex_vertex for r in route.representatives} | set(unserved)
+    geom = _route_geometry(route)
+    watch = []
+    for k in env.reflex_vertices:
+        if k in represented:
+            continue
+        vis = shapely.Polygon(env.visibility_polygon(env.vertices[k])).buffer(10 * env.eps)
+        if not vis.intersects(geom):
+            shapely.prepare(vis)
+            watch.append(vis)
+    return watch
+
+
+def _route_geometry(route: Route) -> Any:
+    if len(route.edges) == 0:
+        return shapely.MultiPoint(route.vertices)
+    return shapely.MultiLineString(list(route.segments()))
+
+
+def _violation(
+    env: Environment, route: Route, star: list[tuple[int, int]], watch: list[Any]
+) -> str | None:
+    """Why a candidate route is not admissible, or None (exact predicates)."""
+    for e, (a, b) in enumerate(route.edges.tolist()):
+        if not env.segment_in_polygon(route.vertices[a], route.vertices[b]):
+            return f"edge {e} leaves P"
+    for vertex, k in star:
+        p = route.vertices[vertex]
+        if not (env.in_wedge(k, p)[0] and env.segment_in_polygon(env.vertices[k], p)):
+            return f"representative vertex {vertex} leaves R({k})"
+    if watch:
+        geom = _route_geometry(route)
+        for vis in watch:
+            if vis.intersects(geom):
+                return "route would see a reflex vertex without a representative"
+    return None
+
+
+# ------------------------------------------------------------------------------ driver
+def _resolve_seed(seed: int | np.random.Generator | None) -> int | None:
+    if isinstance(seed, np.random.Generator):
+        return None
+    return None if seed is None else int(seed)
+
+
+def _v(x: float) -> float | None:
+    return None if math.isinf(x) else float(x)
+
+
+def refine(
+    plan: Plan,
+    *,
+    slide_representatives: bool = True,
+    max_iterations: int = 30,
+    time_limit_s: float = 60.0,
+    seed: int | np.random.Generator | None = None,
+    options: RefineOptions | None = None,
+) -> Plan:
+    """Refine a plan's route to lower v' (SPEC.md section 9; issue 4).
+
+    Parameters
+    ----------
+    plan
+        A plan from :func:`proute.pipeline.plan` (its last stage is refined).
+    slide_representatives
+        Let coverage points slide along their essential cuts and other representative
+        points move within R(v). False holds every coverage and representative point;
+        only the free vertices move.
+    max_iterations
+        Outer (trust-region) iterations, one inner solve each.
+    time_limit_s
+        Wall-clock budget; the best route found so far is returned when it runs out.
+    seed
+        Accepted for API symmetry; the method is deterministic (no randomness is drawn).
+    options
+        Numerical settings, :class:`RefineOptions`.
+
+    Returns
+    -------
+    Plan
+        With stage ``"refined"`` and ``extras["refinement"]``, the report: v' before and
+        after, outer iterations, accepted steps, trust-radius history (user units), ipopt
+        status and iterations per inner solve, seconds in geometry and in the solver, and
+        how unbounded pairs were handled.
+    """
+    opts = options or RefineOptions()
+    t_start = time.perf_counter()
+    env, route, v_i = plan.env, plan.route, plan.intruder_speed
+    unserved = tuple(plan.unserved)
+    lo_b = env.vertices.min(axis=0)
+    frame = _Frame(origin=lo_b, scale=env.diam)
+    t_geometry = 0.0
+    t_solver = 0.0
+
+    t0 = time.perf_counter()
+    current = _score(env, route, v_i, unserved)
+    score_in = current
+    slide_cut, base_fixed, star = _base_roles(env, route, slide_representatives)
+    watch = _unseen_watch(env, route, unserved)
+    builder = CorridorBuilder(env)
+    t_geometry += time.perf_counter() - t0
+
+    delta = opts.initial_radius
+    history: list[float] = []
+    solves: list[dict[str, Any]] = []
+    accepted = 0
+    stop = "iteration limit"
+    inner: _Inner | None = None
+    movable = any(i not in base_fixed for i in range(route.n_vertices))
+    if not current.speeds.pairs or (current.finite_max == 0.0 and current.n_unbounded == 0):
+        stop = "nothing to refine (no pair with 0 < v'_ij)"
+        max_iterations = 0
+    elif not movable or len(route.edges) == 0:
+        stop = "nothing to refine (no movable vertex)"
+        max_iterations = 0
+
+    for iteration in range(max_iterations):
+        if time.perf_counter() - t_start > time_limit_s:
+            stop = "time limit"
+            break
+        if delta < opts.min_radius:
+            stop = "trust radius below minimum"
+            break
+        history.append(delta * frame.scale)
+        if inner is None:
+            t0 = time.perf_counter()
+            delta_user = delta * frame.scale
+            corridors = builder.corridors(route.segments(), delta_user)
+            star_rows, star_frozen = _star_rows(env, route, frame, star, builder, delta_user)
+            fixed = set(base_fixed) | star_frozen
+            for corridor, (a, b) in zip(corridors, route.edges.tolist(), strict=True):
+                if corridor.frozen:
+                    fixed |= {a, b}
+            layout = _layout(env, route, frame, slide_cut, fixed)
+            rows = _corridor_rows(corridors, route, frame) + star_rows
+            affine, _ = _affine_rows(layout, rows)
+            pinned = _pinned(layout, affine, _initial_z(layout, route, frame), delta, opts.margin)
+            if pinned:
+                layout = _layout(env, route, frame, slide_cut, fixed | pinned)
+            v_ref = current.finite_max if current.finite_max > 0 else 1.0
+            pair_paths, unbounded_paths = _pair_data(route, current.speeds, frame, v_i, v_ref)
+            z_k = _initial_z(layout, route, frame)
+            t_geometry += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            solver, affine, tau0 = _build_inner(
+                layout, z_k, route, frame, rows, pair_paths, unbounded_paths, opts
+            )
+            t_solver += time.perf_counter() - t0
+            inner = _Inner(solver, layout, z_k, affine, len(pair_paths), tau0, len(pinned))
+        t0 = time.perf_counter()
+        lo, hi = _trust_bounds(inner.layout, inner.z_k, delta)
+        margins = _margins(inner.affine, lo, hi, opts.margin)
+        status, success, n_iter, z_new, tau_new = _solve(inner, lo, hi, margins)
+        t_solver += time.perf_counter() - t0
+        record: dict[str, Any] = {
+            "iteration": iteration,
+            "trust_radius": delta * frame.scale,
+            "status": status,
+            "ipopt_iterations": n_iter,
+            "pinned_vertices": inner.n_pinned,
+            "accepted": False,
+        }
+        solves.append(record)
+        if not success or z_new is None:
+            record["reason"] = "ipopt failed"
+            delta *= 0.5
+            continue
+        t0 = time.perf_counter()
+        new_vertices = _positions_from_z(inner.layout, z_new, route, frame, env, slide_cut)
+        candidate = route.with_vertices(new_vertices)
+        why = _violation(env, candidate, star, watch)
+        new_score = None if why else _score(env, candidate, v_i, unserved)
+        t_geometry += time.perf_counter() - t0
+        if why is not None or new_score is None:
+            record["reason"] = why
+            delta *= 0.5
+            continue
+        record["v_prime"] = _v(new_score.speeds.v_prime)
+        record["n_unbounded"] = new_score.n_unbounded
+        if not _better(new_score, current):
+            record["reason"] = "exact v' did not decrease"
+            delta *= 0.5
+            continue
+        record["accepted"] = True
+        accepted += 1
+        step = float(np.max(np.abs(z_new - inner.z_k), initial=0.0))
+        gain = _relative_gain(current, new_score)
+        predicted = max(1.0 - tau_new / inner.tau0, 0.0) if inner.tau0 > 0 else 0.0
+        route, current = candidate, new_score
+        inner = None
+        if current.n_unbounded == 0 and score_in.n_unbounded == 0 and gain < opts.rel_tol:
+            stop = "small relative gain"
+            break
+        if step >= 0.9 * delta and gain >= 0.75 * predicted:
+            delta = min(2.0 * delta, opts.max_radius)
+
+    final = current
+    seconds = time.perf_counter() - t_start
+    report = {
+        "v_prime_before": _v(score_in.speeds.v_prime),
+        "v_prime_after": _v(final.speeds.v_prime),
+        "bounded_before": score_in.speeds.bounded,
+        "bounded_after": final.speeds.bounded,
+        "outer_iterations": len(solves),
+        "accepted_steps": accepted,
+        "trust_radius_history": history,
+        "inner_solves": solves,
+        "stop_reason": stop,
+        "seconds": {"geometry": t_geometry, "solver": t_solver, "total": seconds},
+        "unbounded": _unbounded_report(score_in, final, unserved),
+        "slide_representatives": slide_representatives,
+        "seed": _resolve_seed(seed),
+    }
+    stage = Stage("refined", route, final.speeds.v_prime, seconds)
+    return plan.with_stage(stage, final.speeds, refinement=report)
+
+
+def _relative_gain(old: _Score, new: _Score) -> float:
+    if old.finite_max <= 0:
+        return 0.0
+    return (old.finite_max - new.finite_max) / old.finite_max
+
+
+def _solve(
+    inner: _Inner, lo: FloatArray, hi: FloatArray, margins: FloatArray
+) -> tuple[str, bool, int, FloatArray | None, float]:
+    """One ipopt call; failures become a status string, never an exception."""
+    x0 = np.concatenate([inner.z_k, [inner.tau0]])
+    lbx = np.concatenate([lo, [0.0]])
+    ubx = np.concatenate([hi, [np.inf]])
+    ubg = np.concatenate([-margins, np.zeros(inner.n_pair)])
+    lbg = np.full(len(ubg), -np.inf)
+    try:
+        sol = inner.solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        stats = inner.solver.stats()
+    except RuntimeError as exc:  # casadi raises RuntimeError for evaluation errors
+        return f"exception: {exc}".splitlines()[0][:200], False, 0, None, math.inf
+    x = np.asarray(sol["x"], dtype=float).ravel()
+    status = str(stats.get("return_status", "unknown"))
+    success = bool(stats.get("success", False))
+    n_iter = int(stats.get("iter_count", 0))
+    if not np.all(np.isfinite(x)):
+        return status, False, n_iter, None, math.inf
+    return status, success, n_iter, x[:-1], float(x[-1])
+
+
+def _unbounded_report(before: _Score, after: _Score, unserved: tuple[int, ...]) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "pairs_before": before.n_unbounded,
+        "pairs_after": after.n_unbounded,
+        "unserved_reflex_vertices": list(unserved),
+        "method": (
+            "unbounded pairs (D_ij = 0) are attacked first: the inner objective adds the mean "
+            "tree-path length of those pairs (shorter paths sweep smaller shadow unions), "
+            "finite pairs stay bounded by tau, and a step is accepted when it lowers "
+            "(number of unbounded pairs, largest finite v'_ij) lexicographically"
+        ),
+    }
+    if before.n_unbounded == 0 and not unserved:
+        out["note"] = "no unbounded pairs"
+    elif after.n_unbounded == 0 and not unserved:
+        out["note"] = "all unbounded pairs were made finite"
+    else:
+        parts = []
+        if after.n_unbounded:
+            parts.append(f"{after.n_unbounded} pair(s) still have D_ij = 0")
+        if unserved:
+            parts.append(
+                f"reflex vertices {list(unserved)} are unserved (the route never meets their "
+                "R(v)); moving vertices cannot fix that"
+            )
+        out["note"] = "could not be made finite: " + "; ".join(parts)
+    return out
