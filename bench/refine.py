@@ -6,7 +6,9 @@ v' after simplify, after refine, their ratio, outer iterations, refine seconds; 
 ratio per size class; and a second baseline in the same run, the best v' among 10 RRT
 seeds of the unrefined pipeline against the one refined plan (seed 0).
 
-Run: ``.venv/bin/python bench/refine.py [--max-n 300] [--all]``.
+Run: ``.venv/bin/python bench/refine.py [--max-n 300] [--all]``. The default stops at
+100 vertices: up to 100 the run takes about 9 minutes on two cores (most of it the
+10-seed baseline and refinements that hit their 30 s limit); 300 takes much longer.
 """
 
 from __future__ import annotations
@@ -83,7 +85,7 @@ def _fmt(x: float) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--max-n", type=int, default=300)
+    parser.add_argument("--max-n", type=int, default=100)
     parser.add_argument("--all", action="store_true", help="every polygon, not one per class")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()

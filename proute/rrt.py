@@ -72,7 +72,10 @@ class RRTOptions:
         Probability beta of sampling a point of an unvisited essential cut; None means
         :data:`DEFAULT_GOAL_BIAS`. 0 is the paper's algorithm.
     max_iterations
-        Iteration budget (each iteration draws one sample).
+        Iteration budget (each iteration draws one sample). The default 200000 (API.md's
+        example shows 50000) lets 100-300-vertex shared polygons with narrow corridors
+        finish: at 50000, 14 of 29 of them ran out (bench/plan.py); the 20 s time limit
+        still bounds the run.
     time_limit_s
         Wall-clock budget in seconds.
     truncate
@@ -84,7 +87,7 @@ class RRTOptions:
 
     step: float | None = None
     goal_bias: float | None = None
-    max_iterations: int = 50_000
+    max_iterations: int = 200_000
     time_limit_s: float = 20.0
     truncate: bool | None = None
 

@@ -55,7 +55,7 @@ class RRTRequestOptions(_Strict):
 
     step: Annotated[float | None, Field(strict=True, allow_inf_nan=False, gt=0, le=1e12)] = None
     goal_bias: Annotated[float | None, Field(strict=True, allow_inf_nan=False, ge=0, lt=1)] = None
-    max_iterations: Annotated[int, Field(strict=True, ge=1, le=10_000_000)] = 50_000
+    max_iterations: Annotated[int, Field(strict=True, ge=1, le=10_000_000)] = 200_000
     time_limit_s: Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0, le=3600)] = 20.0
 
 

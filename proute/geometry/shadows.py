@@ -151,6 +151,33 @@ def shadow(env: Environment, k: int, x: Any) -> Shadow | None:
     the closed wedge of R(v_k) (module docstring).
     """
     point = np.asarray(x, dtype=float).reshape(2)
+    key = (k, float(point[0]), float(point[1]))
+    cache = _shadow_cache(env)
+    if key in cache:
+        return cache[key]
+    result = _shadow(env, k, point)
+    if len(cache) >= SHADOW_CACHE_SIZE:
+        cache.clear()
+    cache[key] = result
+    return result
+
+
+#: Shadows are cached per (vertex, exact viewpoint) on the Environment: the speed table
+#: asks for the shadows at every tree vertex once per incident edge, and the refiner and
+#: the pipeline's stages share most vertices. Bounded: the cache is dropped when full.
+SHADOW_CACHE_SIZE = 200_000
+
+
+def _shadow_cache(env: Environment) -> dict[tuple[int, float, float], Shadow | None]:
+    cache = getattr(env, "_shadow_memo", None)
+    if cache is None:
+        cache = {}
+        env._shadow_memo = cache  # type: ignore[attr-defined]
+    return cache
+
+
+def _shadow(env: Environment, k: int, point: FloatArray) -> Shadow | None:
+    """:func:`shadow` without the cache."""
     v = env.vertices[k]
     offset = v - point
     dist = float(np.hypot(*offset))
