@@ -101,6 +101,9 @@ def clip_box(
     """
     x0, y0, x1, y1 = box
     ring = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=float)
+    # A corridor pinched between walls on both sides has zero width: exact clipping then
+    # loses it to rounding, so a vertex within ``tol`` of a half-plane counts as on it.
+    tol = 1e-12 * max(x1 - x0, y1 - y0, 1e-300)
     for n, c in zip(np.asarray(normals).reshape(-1, 2), np.asarray(offsets).ravel(), strict=True):
         if len(ring) == 0:
             break
@@ -109,12 +112,22 @@ def clip_box(
         s_next = np.roll(s, -1)
         out: list[FloatArray] = []
         for p, q, sp, sq in zip(ring, nxt, s, s_next, strict=True):
-            if sp <= 0.0:
+            if sp <= tol:
                 out.append(p)
-            if (sp < 0.0 < sq) or (sq < 0.0 < sp):
+            if (sp < -tol and sq > tol) or (sq < -tol and sp > tol):
                 out.append(p + (sp / (sp - sq)) * (q - p))
-        ring = np.array(out, dtype=float).reshape(-1, 2)
+        ring = _drop_repeats(np.array(out, dtype=float).reshape(-1, 2), tol)
     return ring
+
+
+def _drop_repeats(ring: FloatArray, tol: float) -> FloatArray:
+    """The ring without consecutive points closer than ``tol`` (cyclically)."""
+    if len(ring) < 2:
+        return ring
+    keep = np.hypot(*(ring - np.roll(ring, 1, axis=0)).T) > tol
+    if not keep.any():
+        return ring[:1]
+    return ring[keep]
 
 
 class CorridorBuilder:

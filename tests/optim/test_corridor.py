@@ -10,6 +10,7 @@ ends and may run along walls). Every corridor must lie in P (shapely, tolerance
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -79,3 +80,31 @@ def test_clip_box_empty_and_half():
     half = clip_box(box, np.array([[1.0, 0.0]]), np.array([1.0]))
     assert np.isclose(shapely.Polygon(half).area, 2.0)
     assert len(clip_box(box, np.array([[1.0, 0.0]]), np.array([-1.0]))) == 0
+
+
+@pytest.mark.parametrize(
+    "vertices",
+    [
+        # found by hypothesis: cuts along collinear walls pinch their corridors to zero
+        # width, and exact clipping lost the degenerate ring to rounding
+        [
+            [0, 1],
+            [0, 0.875],
+            [0, 0],
+            [2, 0],
+            [2, 1],
+            [3, 1],
+            [3, 1.5],
+            [4, 1.5],
+            [4, 2],
+            [2, 2],
+            [2, 1.5],
+            [1, 1.5],
+            [1, 1],
+        ],
+        [[0, 1], [0, 0.875], [0, 0], [2, 0], [2, 1], [3, 1], [3, 2], [1, 2], [1, 1]],
+    ],
+)
+def test_pinched_corridors_keep_their_segment(vertices):
+    env = Environment(vertices)
+    _check(env, _segments_inside(env, vertices, 0), 0.5 * env.diam)
