@@ -16,6 +16,7 @@ can be swapped or sped up without touching the algorithm.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Literal
@@ -226,6 +227,11 @@ class ValidityChecker:
                     buckets.setdefault((i, j), []).append(k)
         self._buckets = {key: np.array(v, dtype=np.int64) for key, v in buckets.items()}
         self._empty = np.zeros(0, dtype=np.int64)
+        # edge data as flat arrays: gathering 1-D arrays is cheaper than (k, 2) slices
+        self._px, self._py = env.starts[:, 0].copy(), env.starts[:, 1].copy()
+        self._qx, self._qy = env.ends[:, 0].copy(), env.ends[:, 1].copy()
+        self._ex, self._ey = self._qx - self._px, self._qy - self._py
+        self._elen = np.hypot(self._ex, self._ey)
 
     def clearance(self, point: FloatArray) -> float:
         """Lower bound of the distance from an interior point to the boundary."""
@@ -233,13 +239,19 @@ class ValidityChecker:
         return max(0.0, float(d) - self._slack)
 
     def _candidates(self, a: FloatArray, b: FloatArray) -> NDArray[np.int64]:
-        lo = np.floor((np.minimum(a, b) - self.env.eps - self._origin) / self._cell).astype(int)
-        hi = np.floor((np.maximum(a, b) + self.env.eps - self._origin) / self._cell).astype(int)
+        eps, cell = self.env.eps, self._cell
+        ox, oy = self._origin
+        ax, ay, bx, by = float(a[0]), float(a[1]), float(b[0]), float(b[1])
+        i0 = max(math.floor((min(ax, bx) - eps - ox) / cell), 0)
+        i1 = min(math.floor((max(ax, bx) + eps - ox) / cell), self._shape[0] - 1)
+        j0 = max(math.floor((min(ay, by) - eps - oy) / cell), 0)
+        j1 = min(math.floor((max(ay, by) + eps - oy) / cell), self._shape[1] - 1)
+        buckets = self._buckets
         parts = [
-            self._buckets[key]
-            for i in range(max(lo[0], 0), min(hi[0], self._shape[0] - 1) + 1)
-            for j in range(max(lo[1], 0), min(hi[1], self._shape[1] - 1) + 1)
-            if (key := (i, j)) in self._buckets
+            buckets[key]
+            for i in range(i0, i1 + 1)
+            for j in range(j0, j1 + 1)
+            if (key := (i, j)) in buckets
         ]
         if not parts:
             return self._empty
@@ -255,22 +267,21 @@ class ValidityChecker:
         ``t`` is the first proper crossing of an edge when there is one (so [a, a + s (b -
         a)] for s < t misses those edges), else 0.
         """
-        d = b - a
-        length = float(np.hypot(*d))
+        dx, dy = float(b[0] - a[0]), float(b[1] - a[1])
+        length = math.hypot(dx, dy)
         if length < clearance_a:
             return None
         idx = self._candidates(a, b)
         if idx.size == 0:
             return None
         eps = self.env.eps
-        p = self.env.starts[idx]
-        q = self.env.ends[idx]
-        e = q - p
-        e_len = np.hypot(e[:, 0], e[:, 1])
-        side_p = (d[0] * (p[:, 1] - a[1]) - d[1] * (p[:, 0] - a[0])) / length
-        side_q = (d[0] * (q[:, 1] - a[1]) - d[1] * (q[:, 0] - a[0])) / length
-        side_a = (e[:, 0] * (a[1] - p[:, 1]) - e[:, 1] * (a[0] - p[:, 0])) / e_len
-        side_b = (e[:, 0] * (b[1] - p[:, 1]) - e[:, 1] * (b[0] - p[:, 0])) / e_len
+        ax, ay, bx, by = float(a[0]), float(a[1]), float(b[0]), float(b[1])
+        px, py, qx, qy = self._px[idx], self._py[idx], self._qx[idx], self._qy[idx]
+        ex, ey, e_len = self._ex[idx], self._ey[idx], self._elen[idx]
+        side_p = (dx * (py - ay) - dy * (px - ax)) / length
+        side_q = (dx * (qy - ay) - dy * (qx - ax)) / length
+        side_a = (ex * (ay - py) - ey * (ax - px)) / e_len
+        side_b = (ex * (by - py) - ey * (bx - px)) / e_len
         apart = ((side_p > eps) & (side_q > eps)) | ((side_p < -eps) & (side_q < -eps))
         apart |= ((side_a > eps) & (side_b > eps)) | ((side_a < -eps) & (side_b < -eps))
         if apart.all():
@@ -428,48 +439,65 @@ def grow_rrt(
         tree.coverage[c] = root
         unvisited[c] = False
 
-    kd_points = tree.points[:1].copy()
-    kd = cKDTree(kd_points)
+    kd = cKDTree(tree.points[:1].copy())
     kd_size = 1
     iterations = 0
     status: Status = "success"
+    eps = env.eps
     while unvisited.any():
         if iterations >= options.max_iterations:
             status = "exhausted_iterations"
             break
-        if iterations % 256 == 0 and time.perf_counter() - started > options.time_limit_s:
+        if time.perf_counter() - started > options.time_limit_s:
             status = "exhausted_time"
             break
-        iterations += 1
-        if beta > 0.0 and rng.random() < beta:
+        # Samples are drawn in blocks, and their nearest vertices among the KD-tree's
+        # points found with one vectorised query; vertices added since (the tail) are
+        # scanned per sample, so the result is the exact nearest vertex.
+        block = min(SAMPLE_BLOCK, options.max_iterations - iterations)
+        biased = rng.random(block) < beta if beta > 0.0 else np.zeros(block, dtype=bool)
+        uniform = lo + rng.random((block, 2)) * (hi - lo)
+        along = rng.random(block)
+        picks = rng.random(block)
+        block_kd_size = kd_size
+        d_kd, i_kd = kd.query(uniform)
+        for j in range(block):
+            if not unvisited.any():
+                break
+            iterations += 1
+            if biased[j]:
+                open_ids = np.nonzero(unvisited)[0]
+                c = int(open_ids[int(picks[j] * len(open_ids))])
+                x_rand = cut_a[c] + along[j] * (cut_b[c] - cut_a[c])
+                nearest = _nearest(kd, kd_size, tree, x_rand)
+            else:
+                x_rand = uniform[j]
+                nearest = _nearest_from(int(i_kd[j]), float(d_kd[j]), block_kd_size, tree, x_rand)
+            x_near = tree.points[nearest]
+            dx, dy = float(x_rand[0] - x_near[0]), float(x_rand[1] - x_near[1])
+            dist = math.hypot(dx, dy)
+            if dist <= eps:
+                continue
+            if dist <= step:
+                x_new = x_rand
+            else:
+                x_new = x_near + (step / dist) * np.array([dx, dy])
+            x_new = _steer_valid(checker, x_near, x_new, float(tree.clearance[nearest]), truncate)
+            if x_new is None:
+                continue
             open_ids = np.nonzero(unvisited)[0]
-            c = int(open_ids[rng.integers(len(open_ids))])
-            x_rand = cut_a[c] + rng.random() * (cut_b[c] - cut_a[c])
-        else:
-            x_rand = lo + rng.random(2) * (hi - lo)
-        nearest = _nearest(kd, kd_size, tree, x_rand)
-        x_near = tree.points[nearest]
-        delta = x_rand - x_near
-        dist = float(np.hypot(*delta))
-        if dist <= env.eps:
-            continue
-        x_new = x_rand if dist <= step else x_near + (step / dist) * delta
-        x_new = _steer_valid(checker, x_near, x_new, float(tree.clearance[nearest]), truncate)
-        if x_new is None:
-            continue
-        open_ids = np.nonzero(unvisited)[0]
-        crossing = _first_cut_crossing(x_near, x_new, cut_a[open_ids], cut_b[open_ids], tol)
-        if crossing is not None:
-            ids, t = crossing
-            x_new = x_near + t * (x_new - x_near)
-        i = tree.add(x_new, nearest, checker.clearance(x_new))
-        if crossing is not None:
-            for c in open_ids[ids].tolist():
-                tree.coverage[c] = i
-                unvisited[c] = False
-        if tree.size - kd_size >= max(64, kd_size // 4):
-            kd = cKDTree(tree.points[: tree.size])
-            kd_size = tree.size
+            crossing = _first_cut_crossing(x_near, x_new, cut_a[open_ids], cut_b[open_ids], tol)
+            if crossing is not None:
+                ids, t = crossing
+                x_new = x_near + t * (x_new - x_near)
+            i = tree.add(x_new, nearest, checker.clearance(x_new))
+            if crossing is not None:
+                for c in open_ids[ids].tolist():
+                    tree.coverage[c] = i
+                    unvisited[c] = False
+            if tree.size - kd_size >= max(64, kd_size // 4):
+                kd = cKDTree(tree.points[: tree.size])
+                kd_size = tree.size
     return RRTResult(
         status=status,
         route=tree.route(),
@@ -477,6 +505,21 @@ def grow_rrt(
         unvisited=tuple(int(c) for c in np.nonzero(unvisited)[0]),
         seconds=time.perf_counter() - started,
     )
+
+
+#: Samples drawn (and nearest-neighbour queries batched) per block of Algorithm 1.
+SAMPLE_BLOCK = 256
+
+
+def _nearest_from(best: int, best_d: float, kd_size: int, tree: _Tree, x: FloatArray) -> int:
+    """Nearest vertex given the nearest among the first ``kd_size`` (index, distance)."""
+    if tree.size > kd_size:
+        tail = tree.points[kd_size : tree.size] - x
+        d2 = np.einsum("ij,ij->i", tail, tail)
+        j = int(np.argmin(d2))
+        if d2[j] < best_d * best_d:
+            return kd_size + j
+    return best
 
 
 def _nearest(kd: cKDTree, kd_size: int, tree: _Tree, x: FloatArray) -> int:
