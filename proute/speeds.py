@@ -29,7 +29,7 @@ from proute.geometry import Environment
 from proute.geometry.shadows import ShadowUnion, shadow_extremes_along_segment
 from proute.route import Route
 
-__all__ = ["PairSpeed", "SpeedReport", "compute_speeds", "pair_regions"]
+__all__ = ["EdgeShadows", "PairSpeed", "SpeedReport", "compute_speeds", "pair_regions"]
 
 
 @dataclass(frozen=True)
@@ -121,13 +121,18 @@ class SpeedReport:
         return out
 
 
-class _EdgeShadows:
-    """Cache of shadow unions per (reflex vertex, tree edge)."""
+class EdgeShadows:
+    """Cache of shadow unions per (reflex vertex, tree edge) of one route.
+
+    Share one instance across :func:`pair_regions` calls on the same route (the speed
+    table and the tracking precomputation do).
+    """
 
     def __init__(self, env: Environment, route: Route) -> None:
         self.env = env
         self.route = route
         self.cache: dict[tuple[int, int], ShadowUnion] = {}
+        self.edge_id = {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(route.edges.tolist())}
 
     def get(self, k: int, edge: int) -> ShadowUnion:
         key = (k, edge)
@@ -149,15 +154,27 @@ def _union(k: int, parts: Sequence[ShadowUnion]) -> ShadowUnion:
     return ShadowUnion(k).combine(*parts)
 
 
+#: Former private name, kept for callers written against it.
+_EdgeShadows = EdgeShadows
+
+
 def pair_regions(
-    env: Environment, route: Route, i: int, j: int, *, _cache: _EdgeShadows | None = None
+    env: Environment,
+    route: Route,
+    i: int,
+    j: int,
+    *,
+    cache: EdgeShadows | None = None,
+    _cache: EdgeShadows | None = None,
 ) -> tuple[ShadowUnion, ShadowUnion, list[int]]:
-    """R'_ij(p_i), R'_ij(p_j) and the vertex path gamma_ij for representatives i, j."""
-    cache = _cache or _EdgeShadows(env, route)
-    edge_id = {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(route.edges.tolist())}
+    """R'_ij(p_i), R'_ij(p_j) and the vertex path gamma_ij for representatives i, j.
+
+    ``cache`` (an :class:`EdgeShadows` of this route) shares per-edge work across calls.
+    """
+    cache = cache or _cache or EdgeShadows(env, route)
     ri, rj = route.representatives[i], route.representatives[j]
     path = route.index.path(ri.vertex, rj.vertex)
-    edges = _path_edges(path, edge_id)
+    edges = _path_edges(path, cache.edge_id)
     if not edges:  # a single point: the shadows at that point
         point = route.vertices[ri.vertex]
         return (
@@ -197,7 +214,7 @@ def compute_speeds(
     SpeedReport
     """
     reps = route.representatives
-    cache = _EdgeShadows(env, route)
+    cache = EdgeShadows(env, route)
     geodesic = env.geodesic
     rows: list[PairSpeed] = []
     index = route.index
@@ -207,7 +224,7 @@ def compute_speeds(
             if length <= env.eps:
                 rows.append(PairSpeed(i, j, length, None, 0.0))
                 continue
-            r_i, r_j, _ = pair_regions(env, route, i, j, _cache=cache)
+            r_i, r_j, _ = pair_regions(env, route, i, j, cache=cache)
             region_i, region_j = r_i.pockets, r_j.pockets
             if not region_i or not region_j:
                 rows.append(PairSpeed(i, j, length, None, 0.0))

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
+import shapely
 from numpy.typing import NDArray
 
 from proute.geometry import predicates
@@ -183,7 +184,7 @@ def _shadow(env: Environment, k: int, point: FloatArray) -> Shadow | None:
     dist = float(np.hypot(*offset))
     if dist <= env.eps or bool(env.in_wedge(k, point)[0]):
         return None
-    if not env.segment_in_polygon(point, v):
+    if not _sees_vertex(env, k, point):
         return None
     direction = offset / dist
     side = _hidden_side(env, k, direction)
@@ -258,13 +259,48 @@ def shadow_extremes_along_segment(env: Environment, k: int, a: Any, b: Any) -> S
     return union
 
 
+def _sees_vertex(env: Environment, k: int, point: FloatArray) -> bool:
+    """Whether ``point`` sees v_k: inside Vis(v_k), with the exact LOS test near its edge."""
+    exact, grown = _vis_shapes(env, k)
+    p = shapely.Point(point)
+    if exact.covers(p):
+        return True
+    if not grown.covers(p):
+        return False
+    return env.segment_in_polygon(point, env.vertices[k])
+
+
+def _vis_shapes(env: Environment, k: int) -> tuple[shapely.Polygon, shapely.Polygon]:
+    """Vis(v_k) as prepared shapely polygons: exact, and grown by 10 eps (cached)."""
+    cache = getattr(env, "_vis_shapes_memo", None)
+    if cache is None:
+        cache = {}
+        env._vis_shapes_memo = cache  # type: ignore[attr-defined]
+    shapes = cache.get(k)
+    if shapes is None:
+        exact = shapely.Polygon(vertex_visibility(env, k))
+        grown = exact.buffer(10 * env.eps)
+        shapely.prepare(exact)
+        shapely.prepare(grown)
+        shapes = cache[k] = (exact, grown)
+    return shapes
+
+
 def _visible_interval(env: Environment, k: int, a: FloatArray, b: FloatArray) -> list[float]:
     """Parameters (t0 and t1, nudged inward) of the part of [a, b] that sees v_k."""
-    ring = vertex_visibility(env, k)
-    ends = np.roll(ring, -1, axis=0)
     length = float(np.hypot(*(b - a)))
     if length <= env.eps:
         return [0.0]
+    # Fast paths (most tree edges): the part of a segment that sees v_k is one interval,
+    # so a segment missing Vis(v_k) grown by 10 eps sees nothing of it, and one whose
+    # endpoints both lie in Vis(v_k) sees it throughout. Everything else is exact below.
+    exact, grown = _vis_shapes(env, k)
+    if not grown.intersects(shapely.LineString([a, b])):
+        return []
+    if exact.covers(shapely.Point(a)) and exact.covers(shapely.Point(b)):
+        return [0.0, 1.0]
+    ring = vertex_visibility(env, k)
+    ends = np.roll(ring, -1, axis=0)
     t_contacts, _ = predicates.segment_contacts(a, b, ring, ends, env.eps)
     knots = np.concatenate(([0.0], t_contacts, [1.0]))
     mids = 0.5 * (knots[:-1] + knots[1:])
