@@ -30,9 +30,14 @@ import httpx
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "polygons"
+#: Shared polygons per size, tried in order: the first that plans (refine disabled) is used.
 POLYGONS = {
-    40: "agplib_simplerand/randsimple-40-1.json",
-    200: "sbgdb_ortho/srpg_iso_aligned0000199.json",
+    40: ["agplib_simplerand/randsimple-40-1.json"],
+    200: [
+        "sbgdb_ortho/srpg_iso_aligned0000199.json",
+        "agplib_rvk/randvon-200-1.json",
+        "agplib_rvk/randvon-200-2.json",
+    ],
 }
 
 
@@ -47,11 +52,62 @@ def comb(teeth: int) -> list[list[float]]:
     return ring
 
 
-def polygon(n: int) -> tuple[str, list[list[float]]]:
-    path = SHARED / POLYGONS[n]
-    if path.is_file():
-        return POLYGONS[n], json.loads(path.read_text())["vertices"]
-    return f"comb({n // 4})", comb(n // 4)
+def polygons(n: int) -> list[tuple[str, list[list[float]]]]:
+    """Candidate ``(name, vertices)`` of about ``n`` vertices; a comb when none is shared."""
+    found = [
+        (name, json.loads((SHARED / name).read_text())["vertices"])
+        for name in POLYGONS[n]
+        if (SHARED / name).is_file()
+    ]
+    return found or [(f"comb({n // 4})", comb(n // 4))]
+
+
+def start_tracking(
+    client: httpx.Client, n: int
+) -> tuple[str, list[list[float]], str] | tuple[str, None, str]:
+    """Plan a polygon of about ``n`` vertices and build a valid /track step body.
+
+    Returns ``(name, vertices, body)``, or ``(name, None, reason)`` when nothing plans.
+    The body carries a real plan id and the signed state of a first POST /track, and
+    is checked by one request by hand (200 with a state) before any load is applied.
+    """
+    reasons = []
+    for name, poly in polygons(n):
+        t0 = time.perf_counter()
+        created = client.post(
+            "/plan", json={"polygon": poly, "seed": 1, "refine": {"enabled": False}}
+        )
+        seconds = time.perf_counter() - t0
+        if created.status_code != 201:
+            detail = created.json().get("detail")
+            code = detail.get("code") if isinstance(detail, dict) else created.status_code
+            print(f"plan {name}: {created.status_code} {code} in {seconds:.1f} s", file=sys.stderr)
+            reasons.append(f"{name}: {code}")
+            continue
+        doc = created.json()
+        plan_id = doc["plan_id"]
+        # an intruder start with a feasible guard start (Algorithm 3): try points
+        for intruder in [*doc["route"]["vertices"], *poly][:200]:
+            start = client.post("/track", json={"plan_id": plan_id, "intruder": intruder})
+            if start.status_code == 200:
+                break
+        else:
+            reasons.append(f"{name}: no feasible start found")
+            continue
+        body = json.dumps(
+            {"plan_id": plan_id, "intruder": intruder, "dt": 0.01, "state": start.json()["state"]}
+        )
+        check = client.post("/track", content=body, headers={"content-type": "application/json"})
+        if check.status_code != 200 or "state" not in check.json():
+            reasons.append(f"{name}: step body refused: {check.status_code} {check.text[:200]}")
+            continue
+        print(
+            f"plan {name} ({len(poly)} v): {seconds:.1f} s, {len(doc['route']['vertices'])} "
+            f"route vertices; /track body {len(body)} bytes checked: 200",
+            file=sys.stderr,
+        )
+        return name, poly, body
+    return polygons(n)[0][0], None, "; ".join(reasons)
 
 
 def free_port() -> int:
@@ -90,6 +146,19 @@ class Server:
         self.stop()
         raise RuntimeError("server did not start")
 
+    def cpu_seconds(self) -> float | None:
+        """User + system CPU time of the uvicorn process (Linux /proc), None elsewhere.
+
+        CPU per request is the load-independent number: on a shared machine, req/s and
+        latency measure the neighbours too, CPU time per request measures the service.
+        """
+        try:
+            text = Path(f"/proc/{self.proc.pid}/stat").read_text()
+        except OSError:
+            return None
+        fields = text[text.rindex(")") + 2 :].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
     def stop(self) -> None:
         os.killpg(self.proc.pid, signal.SIGTERM)
         try:
@@ -100,13 +169,61 @@ class Server:
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
-def _ms(text: str) -> float:
-    value, unit = re.match(r"([\d.]+)(us|ms|s)", text).groups()  # type: ignore[union-attr]
-    return float(value) * {"us": 1e-3, "ms": 1.0, "s": 1e3}[unit]
+#: wrk threads: half the CPUs (1 on a 2-core machine), the rest is left to the server.
+WRK_THREADS = max(1, (os.cpu_count() or 2) // 2)
+#: wrk's time units (``wrk/src/units.c``: us, ms, s, m, h) in milliseconds.
+_UNITS_MS = {"us": 1e-3, "ms": 1.0, "s": 1e3, "m": 60e3, "h": 3600e3}
+_TIME = re.compile(r"^(-?nan|-?inf|[\d.]+(?:e[+-]?\d+)?)(us|ms|s|m|h)?$", re.IGNORECASE)
 
 
-def wrk_run(url: str, body: str, connections: int, duration: float) -> dict[str, float]:
-    """req/s, p50, p99 (ms) from ``wrk --latency`` with a POST body."""
+def _ms(text: str) -> float | None:
+    """A wrk latency (``812.00us``, ``3.25ms``, ``1.02s``, ``1.00m``) in ms; None for nan.
+
+    wrk prints ``-nan`` (or ``0.00us``) when no request completed; a unit-less number is
+    taken as microseconds, wrk's base unit. Anything else is a parse error (ValueError),
+    never a silent None.
+    """
+    match = _TIME.match(text.strip())
+    if match is None:
+        raise ValueError(f"cannot parse wrk latency {text!r}")
+    value, unit = match.groups()
+    number = float(value)
+    if number != number or number in (float("inf"), float("-inf")):
+        return None
+    return number * _UNITS_MS[(unit or "us").lower()]
+
+
+def parse_wrk(out: str) -> dict[str, Any]:
+    """requests, req/s, p50/p99 (ms, None when absent or nan) and error counts of wrk."""
+
+    def number(pattern: str) -> float | None:
+        found = re.search(pattern, out)
+        return float(found.group(1)) if found else None
+
+    requests = number(r"(\d+) requests in ")
+    rps = number(r"Requests/sec:\s+([\d.]+)")
+    if requests is None or rps is None:
+        raise ValueError(f"unexpected wrk output:\n{out}")
+    latency: dict[str, float | None] = {"p50": None, "p99": None}
+    if "Latency Distribution" in out:  # only with --latency and completed requests
+        for key, pct in (("p50", "50"), ("p99", "99")):
+            found = re.search(rf"^\s*{pct}(?:\.0+)?%\s+(\S+)", out, re.MULTILINE)
+            latency[key] = _ms(found.group(1)) if found else None
+    non2xx = int(number(r"Non-2xx or 3xx responses:\s+(\d+)") or 0)
+    socket = re.search(r"Socket errors: connect (\d+), read (\d+), write (\d+), timeout (\d+)", out)
+    socket_errors = sum(int(g) for g in socket.groups()) if socket else 0
+    return {
+        "requests": int(requests),
+        "rps": rps,
+        **latency,
+        "non2xx": non2xx,
+        "socket_errors": socket_errors,
+        "errors": non2xx + socket_errors,
+    }
+
+
+def wrk_run(url: str, body: str, connections: int, duration: float) -> dict[str, Any]:
+    """req/s, p50, p99 (ms) and error counts from ``wrk --latency`` with a POST body."""
     with tempfile.NamedTemporaryFile("w", suffix=".lua", delete=False) as script:
         script.write(
             'wrk.method = "POST"\n'
@@ -114,10 +231,10 @@ def wrk_run(url: str, body: str, connections: int, duration: float) -> dict[str,
             f"wrk.body = {json.dumps(body)}\n"
         )
     try:
-        out = subprocess.run(
+        done = subprocess.run(
             [
                 "wrk",
-                f"-t{min(connections, 4)}",
+                f"-t{min(connections, WRK_THREADS)}",
                 f"-c{connections}",
                 f"-d{duration:g}s",
                 "--latency",
@@ -128,46 +245,82 @@ def wrk_run(url: str, body: str, connections: int, duration: float) -> dict[str,
             capture_output=True,
             text=True,
             timeout=duration + 60,
-            check=True,
-        ).stdout
+        )
     finally:
         os.unlink(script.name)
-    rps = float(re.search(r"Requests/sec:\s+([\d.]+)", out).group(1))  # type: ignore[union-attr]
-    p50 = _ms(re.search(r"50%\s+(\S+)", out).group(1))  # type: ignore[union-attr]
-    p99 = _ms(re.search(r"99%\s+(\S+)", out).group(1))  # type: ignore[union-attr]
-    non2xx = re.search(r"Non-2xx or 3xx responses:\s+(\d+)", out)
-    return {"rps": rps, "p50": p50, "p99": p99, "errors": float(non2xx.group(1)) if non2xx else 0}
+    if done.returncode != 0:
+        raise RuntimeError(f"wrk failed ({done.returncode}): {done.stderr or done.stdout}")
+    return parse_wrk(done.stdout)
 
 
-async def _httpx_run(url: str, body: str, connections: int, duration: float) -> dict[str, float]:
+async def _httpx_run(url: str, body: str, connections: int, duration: float) -> dict[str, Any]:
     latencies: list[float] = []
-    errors = 0
+    non2xx = 0
+    socket_errors = 0
     limits = httpx.Limits(max_connections=connections, max_keepalive_connections=connections)
     async with httpx.AsyncClient(limits=limits, timeout=30) as client:
         stop = time.perf_counter() + duration
 
         async def loop() -> None:
-            nonlocal errors
+            nonlocal non2xx, socket_errors
             while time.perf_counter() < stop:
                 t0 = time.perf_counter()
-                r = await client.post(
-                    url, content=body, headers={"content-type": "application/json"}
-                )
+                try:
+                    r = await client.post(
+                        url, content=body, headers={"content-type": "application/json"}
+                    )
+                except httpx.TransportError:
+                    socket_errors += 1
+                    continue
                 latencies.append(time.perf_counter() - t0)
-                errors += r.status_code != 200
+                non2xx += not 200 <= r.status_code < 400
 
         t0 = time.perf_counter()
         await asyncio.gather(*(loop() for _ in range(connections)))
         elapsed = time.perf_counter() - t0
     latencies.sort()
-    pick = lambda q: 1000 * latencies[min(len(latencies) - 1, int(q * len(latencies)))]  # noqa: E731
-    return {"rps": len(latencies) / elapsed, "p50": pick(0.50), "p99": pick(0.99), "errors": errors}
+
+    def pick(q: float) -> float | None:
+        if not latencies:
+            return None
+        return 1000 * latencies[min(len(latencies) - 1, int(q * len(latencies)))]
+
+    return {
+        "requests": len(latencies),
+        "rps": len(latencies) / elapsed,
+        "p50": pick(0.50),
+        "p99": pick(0.99),
+        "non2xx": non2xx,
+        "socket_errors": socket_errors,
+        "errors": non2xx + socket_errors,
+    }
 
 
-def load(url: str, body: str, connections: int, duration: float) -> dict[str, float]:
+def load(url: str, body: str, connections: int, duration: float) -> dict[str, Any]:
     if shutil.which("wrk"):
         return wrk_run(url, body, connections, duration)
     return asyncio.run(_httpx_run(url, body, connections, duration))
+
+
+def _fmt_ms(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.2f}"
+
+
+def track_row(label: str, connections: int, r: dict[str, Any]) -> str:
+    """A table row; a run with any failed request is marked as such, not shown as fast."""
+    if r["errors"] or not r["requests"]:
+        throughput = (
+            f"INVALID: {r['non2xx']} non-2xx of {r['requests']} responses, "
+            f"{r['socket_errors']} socket errors"
+        )
+    else:
+        throughput = f"{r['rps']:.0f} req/s"
+    cpu = r.get("cpu_us")
+    cpu_text = "n/a" if cpu is None else f"{cpu:.0f} us ({1e6 / cpu:.0f} req/s per core)"
+    return (
+        f"| /track | {label} | {connections} | {throughput} | {_fmt_ms(r['p50'])} "
+        f"| {_fmt_ms(r['p99'])} | {cpu_text} | {r['errors']} |"
+    )
 
 
 def plan_throughput(
@@ -200,61 +353,50 @@ def main() -> None:
     args = parser.parse_args()
     tool = "wrk" if shutil.which("wrk") else "httpx-asyncio"
     tracking = importlib.util.find_spec("proute.tracking") is not None
+    load_before = os.getloadavg()[0]
     server = Server(workers=2)
     rows: list[str] = []
     try:
         with httpx.Client(base_url=server.url, timeout=600) as client:
             if tracking:
                 for n in (40, 200):
-                    name, poly = polygon(n)
-                    created = client.post(
-                        "/plan", json={"polygon": poly, "seed": 1, "refine": {"enabled": False}}
-                    )
-                    if created.status_code != 201:
-                        code = created.json()["detail"]["code"]
-                        rows.append(f"| /track | {name} | - | plan failed: {code} | | | |")
+                    name, poly, body = start_tracking(client, n)
+                    if poly is None:
+                        rows.append(f"| /track | {name} | - | failed: {body} | | | | |")
                         continue
-                    plan_id = created.json()["plan_id"]
-                    # an intruder start with a feasible guard start (Algorithm 3): try points
-                    candidates = [*created.json()["route"]["vertices"], *poly][:200]
-                    for intruder in candidates:
-                        start = client.post(
-                            "/track", json={"plan_id": plan_id, "intruder": intruder}
-                        )
-                        if start.status_code == 200:
-                            break
-                    if start.status_code != 200:
-                        rows.append(f"| /track | {name} | - | no feasible start found | | | |")
-                        continue
-                    body = json.dumps(
-                        {
-                            "plan_id": plan_id,
-                            "intruder": intruder,
-                            "dt": 0.01,
-                            "state": start.json()["state"],
-                        }
-                    )
                     for connections in (1, 8, 32):
+                        cpu0 = server.cpu_seconds()
                         r = load(f"{server.url}/track", body, connections, args.duration)
-                        rows.append(
-                            f"| /track | {name} ({len(poly)} v) | {connections} "
-                            f"| {r['rps']:.0f} req/s | {r['p50']:.2f} | {r['p99']:.2f} "
-                            f"| {int(r['errors'])} |"
-                        )
+                        cpu1 = server.cpu_seconds()
+                        if cpu0 is not None and cpu1 is not None and r["requests"]:
+                            r["cpu_us"] = 1e6 * (cpu1 - cpu0) / r["requests"]
+                        rows.append(track_row(f"{name} ({len(poly)} v)", connections, r))
             else:
-                rows.append("| /track | - | - | skipped: proute.tracking missing | | | |")
-            name, poly = polygon(40)
+                rows.append("| /track | - | - | skipped: proute.tracking missing | | | | |")
+            name, poly = polygons(40)[0]
             result = plan_throughput(server.url, poly, args.plans, concurrency=4)
             ok = sum(s == 201 for s in result["statuses"])
+            failed = args.plans - ok
+            throughput = (
+                f"INVALID: {failed} of {args.plans} failed {sorted(set(result['statuses']))}"
+                if failed
+                else f"{ok / result['seconds']:.2f} plans/s ({ok} in {result['seconds']:.1f} s)"
+            )
             rows.append(
-                f"| /plan (2 workers) | {name} ({len(poly)} v) | 4 | "
-                f"{args.plans / result['seconds']:.2f} plans/s | | | {args.plans - ok} |"
+                f"| /plan (2 workers) | {name} ({len(poly)} v) | 4 "
+                f"| {throughput} | | | | {failed} |"
             )
     finally:
         server.stop()
-    print(f"load generator: {tool}; cpus: {os.cpu_count()}; /track runs of {args.duration:g} s")
-    print("| endpoint | polygon | connections | throughput | p50 ms | p99 ms | errors |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        f"load generator: {tool}; cpus: {os.cpu_count()}; /track runs of {args.duration:g} s; "
+        f"1-min load average {load_before:.2f} before, {os.getloadavg()[0]:.2f} after"
+    )
+    print(
+        "| endpoint | polygon | connections | throughput | p50 ms | p99 ms "
+        "| server CPU per request | errors |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
 
 
