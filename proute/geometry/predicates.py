@@ -247,21 +247,31 @@ def ray_exit(
     mids = 0.5 * (knots[:-1] + knots[1:])
     gaps = knots[1:] - knots[:-1]
     probes = origin[None, :] + (mids * total)[:, None] * u[None, :]
-    inside = points_in_polygon(probes, starts, ends, eps) | (gaps <= tol_t)
-    if not inside[0]:
-        return None
-    # ends[c] is True where the ray ends at contact c: the piece after it is outside, or
-    # (stop_side) a vertex contact whose boundary leaves the ray on the region's side
-    ends_at = ~inside[1:]
+    # Crossing numbers for every piece first; the eps test (a piece running along the
+    # boundary counts as inside) is O(n) per probe, so it runs only on the pieces the
+    # crossing number puts outside, in order, until a real exit is found.
+    inside = points_in_polygon(probes, starts, ends, 0.0) | (gaps <= tol_t)
+    # stop[c]: (stop_side) contact c is a vertex whose boundary leaves the ray on the
+    # region's side, so the ray ends there
+    stop = np.zeros(t.size, dtype=bool)
     if stop_side and t.size:
         n = len(starts)
         is_vertex = np.abs(where - np.round(where)) == 0.0
         idx = np.round(where).astype(np.int64) % n
         for nb in (idx - 1, (idx + 1) % n):
             side = cross2(u[None, :], starts[nb] - origin[None, :])
-            ends_at |= is_vertex & (side * stop_side > eps)
-    hits = np.nonzero(ends_at)[0]
-    if hits.size == 0:  # unreachable for a bounded P: the far end is outside
-        return None
-    c = int(hits[0])
-    return origin + knots[c + 1] * total * u, float(where[c])
+            stop |= is_vertex & (side * stop_side > eps)
+    first_stop = int(np.argmax(stop)) if stop.any() else t.size
+    for piece in np.nonzero(~inside)[0].tolist():
+        if piece - 1 >= first_stop:
+            break
+        near = point_segment_distance(probes[piece : piece + 1], starts, ends).min() <= eps
+        if near:
+            continue  # the piece runs along the boundary: still in P
+        if piece == 0:
+            return None  # the ray leaves P at once
+        c = piece - 1  # the ray ends at the contact that starts this piece
+        return origin + knots[c + 1] * total * u, float(where[c])
+    if first_stop < t.size:
+        return origin + knots[first_stop + 1] * total * u, float(where[first_stop])
+    return None  # unreachable for a bounded P: the far end is outside
