@@ -23,7 +23,7 @@ from service.deps import resolve_settings
 from service.errors import install_error_handlers
 from service.logs import RequestIdMiddleware
 from service.middleware import BodyLimitMiddleware
-from service.routers import plans, track
+from service.routers import plans, track, viewer
 from service.settings import Settings, get_settings
 from service.state import StateSigner
 from service.store import open_store
@@ -96,6 +96,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_error_handlers(app)
     app.include_router(plans.router)
     app.include_router(track.router)
+    app.include_router(viewer.router)
     # Outermost last: the request id wraps everything, including 413s.
     app.add_middleware(BodyLimitMiddleware, limit=body_limit)
     app.add_middleware(RequestIdMiddleware)
