@@ -34,6 +34,8 @@ __all__ = ["Plan", "Stage", "plan"]
 
 FloatArray = NDArray[np.float64]
 VERSION = "0.1.0"
+#: Stage trees larger than this are not embedded in the plan document (Stage.to_dict).
+MAX_STAGE_ROUTE_VERTICES = 5000
 
 
 @dataclass(frozen=True)
@@ -58,14 +60,29 @@ class Stage:
     seconds: float
 
     def to_dict(self) -> dict[str, Any]:
-        """The stage's entry in the plan document's ``stages`` list."""
-        return {
+        """The stage's entry in the plan document's ``stages`` list.
+
+        Each entry carries its tree (``route``, the same shape as the document's
+        ``route``) so viewers can draw every stage; a tree over
+        :data:`MAX_STAGE_ROUTE_VERTICES` vertices (a large RRT) is left out, with
+        ``route: null`` and ``route_omitted`` saying why, to keep documents small.
+        """
+        out: dict[str, Any] = {
             "name": self.name,
             "vertices": self.route.n_vertices,
             "length": self.route.length,
             "v_prime": None if math.isinf(self.v_prime) else self.v_prime,
             "seconds": self.seconds,
         }
+        if self.route.n_vertices <= MAX_STAGE_ROUTE_VERTICES:
+            out["route"] = self.route.to_dict()
+        else:
+            out["route"] = None
+            out["route_omitted"] = (
+                f"the {self.name} tree has {self.route.n_vertices} vertices "
+                f"(more than {MAX_STAGE_ROUTE_VERTICES})"
+            )
+        return out
 
 
 @dataclass(frozen=True, eq=False)
