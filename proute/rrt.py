@@ -52,10 +52,15 @@ DEFAULT_STEP_FRACTION = 0.05
 #: every step cross a wall in polygons with narrow corridors (measured: 19 vertices in
 #: 3000 iterations on a 1000-vertex AGPLIB polygon at diam/20).
 DEFAULT_STEP_CLEARANCES = 3.0
-#: Truncate blocked steps by default (bench/plan.py: the paper's rejection starves the
-#: tree in narrow corridors).
-DEFAULT_TRUNCATE = True
-#: Default goal bias beta (see bench/plan.py); 0 reproduces the paper.
+#: Blocked steps are discarded by default, as in the paper. bench/rrt_defaults.py (16
+#: shared polygons up to 150 vertices x 5 seeds, all runs successful) measured the
+#: geometric-mean iterations relative to the paper's configuration: truncation 1.35x
+#: (beta = 0) and 0.97x (beta = 0.1), against 0.68x for beta = 0.1 alone.
+DEFAULT_TRUNCATE = False
+#: Default goal bias beta: 0.1 needed 0.68x the paper's iterations (median CPU 0.038 s
+#: against 0.051 s) in bench/rrt_defaults.py; 0.3 was worse (1.13x with truncation).
+#: beta = 0 reproduces the paper. A doubled step was worse too (1.08x), so the adaptive
+#: step (DEFAULT_STEP_CLEARANCES) stands.
 DEFAULT_GOAL_BIAS = 0.1
 
 Status = Literal["success", "exhausted_iterations", "exhausted_time"]
