@@ -39,8 +39,16 @@ Let rho = v'/v_I and, for an end e of a pair (i, j), d_e(x) = d(x, R'_ij(p_e)).
    min(rho d_e(x_I(t+)), L_ij) from p_e: clamped to the far end of gamma_ij.
 5. *v' unbounded* (rho = inf): the formula is kept, with inf * 0 = 0: the target is p_e
    while the intruder is inside R'_ij(p_e), else the far end; the default guard speed
-   is unbounded too (the guard jumps to the target). *v' = 0*: no pair is a candidate,
-   the guard never moves (Algorithm 3's start sees all of P that matters).
+   is unbounded too (the guard jumps to the target). *v' = 0* (or, more generally, no
+   candidate pair): the guard never moves, so Algorithm 3's start is its position for
+   ever. The paper's constraints are vacuous then, but a route point that sees x_I(0)
+   need not see the rest of P (SPEC.md section 7 gives v'_ij = 0 to a pair with one
+   empty region, while the other end's region is not empty), so the start is a route
+   point in the kernel of P when the route meets it (it sees all of P), else the sampled
+   route point that sees x_I(0) and the largest area of P (:func:`_still_start`). With
+   the nearest visible route point instead, a greedy intruder broke LOS at v_g = v' = 0
+   on cgshop2025 simple-polygon_10_297edd18 (refined plan, seed 1, step 641) although
+   the route meets the kernel.
 6. *Motion.* The guard moves along gamma_ij (a tree path through its position) toward
    the target by at most v_g dt of tree distance; ``reached`` means it is within
    ``eps`` of the target after the move.
@@ -626,6 +634,8 @@ def _feasible_start(
                 constraint="visibility",
             )
         return None, 0.0, "strict"
+    if not ctx.pairs:
+        return (*_still_start(ctx, x0), "strict")
     ends = _end_radii(ctx, x0)
     radii = _merge_radii(ends, range(len(ctx.pairs)))
     vis = shapely.Polygon(env.visibility_polygon(x0)).buffer(10 * env.eps)
@@ -662,6 +672,70 @@ def _feasible_start(
         intruder=x0.tolist(),
         constraint="visibility",
     )
+
+
+def _still_start(ctx: TrackingContext, x0: FloatArray) -> tuple[int, float]:
+    """Algorithm 3 without candidate pairs (decision 5 of the module docstring).
+
+    Nothing ever moves the guard, so its start is its position for ever: a route point in
+    the kernel of P (it sees all of P, so x_I(0) too) when the route meets the kernel,
+    the one nearest to x_I(0); otherwise, among the sampled route points that see x_I(0),
+    the one that sees the largest area of P, then the nearest.
+    """
+    env, route = ctx.env, ctx.route
+    kernel = _kernel(env.vertices)
+    best: tuple[float, float, int, float] | None = None
+    if not kernel.is_empty:
+        grown = kernel.buffer(env.eps)
+        for e, (a, b) in enumerate(route.edges.tolist()):
+            pa, pb = route.vertices[a], route.vertices[b]
+            for t_lo, t_hi in _visible_pieces(grown, pa, pb, 0.0, 1.0):
+                t = float(np.clip(_edge_parameters(x0[None, :], pa, pb)[0], t_lo, t_hi))
+                point = pa + t * (pb - pa)
+                if not ctx.sees(point, x0):
+                    continue
+                cand = (0.0, float(np.hypot(*(point - x0))), e, t)
+                if best is None or cand < best:
+                    best = cand
+    if best is None:
+        for e, (a, b) in enumerate(route.edges.tolist()):
+            pa, pb = route.vertices[a], route.vertices[b]
+            for t in np.linspace(0.0, 1.0, _START_GRID + 2).tolist():
+                point = pa + t * (pb - pa)
+                if not ctx.sees(point, x0):
+                    continue
+                area = shapely.Polygon(env.visibility_polygon(point)).area
+                cand = (-area, float(np.hypot(*(point - x0))), e, t)
+                if best is None or cand < best:
+                    best = cand
+    if best is None:
+        raise NoFeasibleStart(
+            f"no route point sees the intruder at {x0.tolist()}",
+            intruder=x0.tolist(),
+            constraint="visibility",
+        )
+    return best[2], best[3]
+
+
+def _kernel(vertices: FloatArray) -> Any:
+    """The kernel of a simple polygon (the points that see all of it), maybe empty."""
+    ring = np.asarray(vertices, dtype=float)
+    x, y = ring[:, 0], ring[:, 1]
+    ccw = float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y)) > 0
+    lo, hi = ring.min(axis=0), ring.max(axis=0)
+    span = float(max(hi - lo)) or 1.0
+    out = shapely.box(*(lo - span), *(hi + span))
+    for a, b in itertools.pairwise([*ring, ring[0]]):
+        d = (b - a) if ccw else (a - b)
+        norm = float(np.hypot(*d))
+        if norm == 0.0:
+            continue
+        left = np.array([-d[1], d[0]]) / norm * 4.0 * span
+        far = d / norm * 4.0 * span
+        out = out.intersection(shapely.Polygon([a - far, a + far, a + far + left, a - far + left]))
+        if out.is_empty:
+            break
+    return out
 
 
 def _interval(

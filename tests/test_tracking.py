@@ -460,3 +460,29 @@ def test_guard_stays_on_route_within_speed_cap(vertices: list, seed: int, factor
         assert r.speed_cap_violations == 0
         assert r.intruder_violations == 0
         assert r.max_guard_speed <= factor * p.v_prime * (1 + 1e-9) + 1e-9
+
+
+# cgshop2025 simple-polygon_10_297edd18: every pair has an empty region (v' = 0), the
+# route meets the kernel of P, and the nearest visible route point does not see all of P
+_KITE = [
+    [41.0, 46.0], [12.0, 17.0], [15.0, 5.0], [36.0, 6.0], [40.0, 20.0],
+    [55.0, 20.0], [50.0, 30.0], [51.0, 42.0], [55.0, 45.0], [40.0, 66.0],
+]  # fmt: skip
+
+
+def test_still_guard_starts_where_it_sees_all_of_the_polygon() -> None:
+    import shapely
+
+    from proute.simulate import simulate
+
+    ctx = TrackingContext.from_plan(plan(_KITE, seed=1))
+    assert ctx.v_prime == 0.0 and not ctx.pairs  # the guard never moves
+    area = shapely.Polygon(_KITE).area
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        start = start_tracking(ctx, random_point(ctx.env, rng))
+        seen = shapely.Polygon(ctx.env.visibility_polygon(np.array(start.guard))).area
+        assert seen == pytest.approx(area, rel=1e-6) and start.start_rule == "strict"
+    # the intruder that escaped the nearest-point start (step 641 of this run)
+    r = simulate(ctx, "greedy_escape", dt=0.05, steps=700, seed=1)
+    assert r.los_fraction == 1.0 and r.first_loss is None
