@@ -42,6 +42,7 @@ from proute.geometry.visibility import visible_mask
 from proute.tracking import DEFAULT_RULE, StepResult, TrackingContext, start_tracking, track_step
 
 __all__ = [
+    "GUARDS",
     "STRATEGIES",
     "Navigator",
     "SimulationResult",
@@ -52,6 +53,9 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 STRATEGIES = ("random_waypoints", "greedy_escape", "worst_pair_shuttle", "scripted")
+
+#: Guard strategies of :func:`simulate`: the paper's Algorithms 3-4, the pursuit game's.
+GUARDS = ("paper", "game")
 
 #: Random starts tried before reporting that no feasible guard start exists.
 _START_TRIES = 200
@@ -370,6 +374,8 @@ class SimulationResult:
         (p50, p99) of the wall time of :func:`track_step` in microseconds.
     guard_path, intruder_path
         (steps + 1, 2) trajectories (start included).
+    start_rule
+        Which rule of Algorithm 3 placed the guard (:data:`proute.tracking.START_RULES`).
     """
 
     strategy: str
@@ -386,6 +392,7 @@ class SimulationResult:
     step_us: tuple[float, float]
     guard_path: FloatArray = field(repr=False)
     intruder_path: FloatArray = field(repr=False)
+    start_rule: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The metrics as JSON (trajectories left out; infinities as null)."""
@@ -402,6 +409,7 @@ class SimulationResult:
             "speed_cap_violations": self.speed_cap_violations,
             "intruder_violations": self.intruder_violations,
             "step_us": {"p50": self.step_us[0], "p99": self.step_us[1]},
+            "start_rule": self.start_rule,
         }
 
 
@@ -449,6 +457,8 @@ def simulate(
     seed: int | np.random.Generator | None = None,
     script: Any = None,
     rule: str | None = None,
+    guard: str = "paper",
+    game_grid: Any = None,
 ) -> SimulationResult:
     """Run an intruder strategy against Algorithms 3 and 4 (SPEC.md section 10).
 
@@ -471,6 +481,12 @@ def simulate(
         Points for ``"scripted"``: the start, then waypoints.
     rule
         Algorithm 4's selection rule (:func:`proute.tracking.track_step`); None = default.
+    guard
+        ``"paper"`` (Algorithms 3 and 4) or ``"game"`` (:class:`proute.game.GamePolicy`
+        of the discretised pursuit game, built once; see :func:`_simulate_game`).
+    game_grid
+        For ``guard="game"``: a prebuilt :class:`proute.game.GameGrid` of this route
+        (default ``build_grid(env, route, intruder_speed=v_I)``).
 
     Returns
     -------
@@ -488,10 +504,15 @@ def simulate(
         raise InvalidOption(f"dt must be positive, got {dt}", field="dt")
     if int(steps) < 1:
         raise InvalidOption(f"steps must be >= 1, got {steps}", field="steps")
+    if guard not in GUARDS:
+        raise InvalidOption(f"unknown guard {guard!r}; choose from {list(GUARDS)}", field="guard")
+    if guard == "game":
+        return _simulate_game(ctx, intruder, guard_speed, dt, int(steps), seed, script, game_grid)
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     nav = Navigator(ctx.env)
     agent = _make_intruder(intruder, nav, rng, ctx, script)
     result = _first_start(ctx, agent, rng, guard_speed)
+    start_rule = result.start_rule
     cap = ctx.v_prime if guard_speed is None else float(guard_speed)
     budget = ctx.intruder_speed * dt
     tol = 1e3 * ctx.env.eps
@@ -542,6 +563,108 @@ def simulate(
         step_us=(float(np.percentile(times, 50)), float(np.percentile(times, 99))),
         guard_path=np.array(guards),
         intruder_path=np.array(intruders),
+        start_rule=start_rule,
+    )
+
+
+def _simulate_game(
+    ctx: TrackingContext,
+    intruder: str,
+    guard_speed: float | None,
+    dt: float,
+    steps: int,
+    seed: int | np.random.Generator | None,
+    script: Any,
+    grid: Any,
+) -> SimulationResult:
+    """:func:`simulate` with the pursuit game's guard (issue 8): same intruders, metrics.
+
+    The policy (:class:`proute.game.GamePolicy`) is built once; the guard starts at the
+    policy's safe sample for the intruder's start (instead of Algorithm 3) and follows
+    :meth:`~proute.game.GamePolicy.advance` every step. ``guard_speed`` None means v'.
+    Raises NoFeasibleStart when no tried intruder start has a safe guard sample.
+    """
+    from proute.errors import InvalidState
+    from proute.game import GamePolicy, build_grid
+
+    cap = ctx.v_prime if guard_speed is None else float(guard_speed)
+    if not (math.isfinite(cap) and cap >= 0):
+        raise InvalidOption(
+            f"guard 'game' needs a finite guard_speed >= 0, got {cap}", field="guard_speed"
+        )
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    nav = Navigator(ctx.env)
+    agent = _make_intruder(intruder, nav, rng, ctx, script)
+    if grid is None:
+        grid = build_grid(ctx.env, ctx.route, intruder_speed=ctx.intruder_speed)
+    policy = GamePolicy(grid, cap, dt=dt)
+    starts = [agent.start()] + [None] * _START_TRIES
+    state, x, last = None, None, None
+    for k, preferred in enumerate(starts):
+        if preferred is None and k == 0:
+            continue
+        x = preferred if preferred is not None else random_point(ctx.env, rng)
+        try:
+            state = policy.initial_state(x)
+            break
+        except InvalidState as exc:
+            last = exc
+            if isinstance(agent, _Scripted):
+                raise NoFeasibleStart(str(exc), constraint="game_safe_set") from exc
+    if state is None or x is None:
+        raise NoFeasibleStart(
+            f"no intruder start with a safe game-policy guard sample in {_START_TRIES} "
+            f"tries; last: {last}",
+            constraint="game_safe_set",
+        )
+    x = np.asarray(x, dtype=float)
+    budget = ctx.intruder_speed * dt
+    tol = 1e3 * ctx.env.eps
+    guard = policy.position(state)
+    guards, intruders = [guard], [x]
+    visible_steps, max_speed = 0, 0.0
+    off_route = cap_violations = intruder_violations = 0
+    first_loss: dict[str, Any] | None = None
+    times = np.zeros(steps)
+    for k in range(steps):
+        x_new = agent.step(x, guard, budget)
+        if not ctx.env.contains_point(x_new) or float(np.hypot(*(x_new - x))) > budget + tol:
+            intruder_violations += 1
+        before = float(state["travelled"])
+        t0 = time.perf_counter_ns()
+        state, move = policy.advance(state, x_new)
+        times[k] = (time.perf_counter_ns() - t0) / 1e3
+        new_guard = policy.position(state)
+        moved = float(state["travelled"]) - (0.0 if move is not None else before)
+        max_speed = max(max_speed, moved / dt)
+        euclid = float(np.hypot(*(new_guard - guard)))
+        if max(moved, euclid) > cap * dt * (1 + 1e-9) + tol:
+            cap_violations += 1
+        if _route_distance(ctx, new_guard) > tol:
+            off_route += 1
+        if ctx.sees(new_guard, x_new):
+            visible_steps += 1
+        elif first_loss is None:
+            first_loss = {"step": k + 1, "guard": new_guard.tolist(), "intruder": x_new.tolist()}
+        x, guard = x_new, new_guard
+        guards.append(guard)
+        intruders.append(x)
+    return SimulationResult(
+        strategy=intruder,
+        steps=steps,
+        dt=float(dt),
+        guard_speed=cap,
+        v_prime=ctx.v_prime,
+        los_fraction=visible_steps / steps,
+        first_loss=first_loss,
+        max_guard_speed=max_speed,
+        off_route=off_route,
+        speed_cap_violations=cap_violations,
+        intruder_violations=intruder_violations,
+        step_us=(float(np.percentile(times, 50)), float(np.percentile(times, 99))),
+        guard_path=np.array(guards),
+        intruder_path=np.array(intruders),
+        start_rule="game",
     )
 
 

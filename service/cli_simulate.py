@@ -30,15 +30,19 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         doc = json.loads(Path(args.plan).read_text())
         ctx = TrackingContext.from_document(doc)
         script = json.loads(Path(args.script).read_text()) if args.script else None
+        guard_speed = args.guard_speed
+        if args.guard == "game" and guard_speed is None:  # the plan's certified game speed
+            guard_speed = ((doc.get("speeds") or {}).get("game") or {}).get("v_conservative")
         result = simulate(
             ctx,
             args.intruder,
-            guard_speed=args.guard_speed,
+            guard_speed=guard_speed,
             dt=args.dt,
             steps=args.steps,
             seed=args.seed,
             script=script,
             rule=args.rule,
+            guard=args.guard,
         )
     except (OSError, ValueError) as exc:
         sys.stderr.write(f"proute simulate: {exc}\n")
@@ -64,6 +68,13 @@ def add_simulate_command(subparsers: Any) -> None:
     p.add_argument("--guard-speed", type=float, default=None, help="v_g (default: v')")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rule", choices=("paper", "urgent"), default=None)
+    p.add_argument(
+        "--guard",
+        choices=("paper", "game"),
+        default="paper",
+        help="guard strategy: Algorithms 3-4 (paper) or the pursuit game's policy (game; "
+        "--guard-speed defaults to the plan's speeds.game.v_conservative, else v')",
+    )
     p.add_argument("--script", metavar="POINTS.json", default=None, help="for 'scripted'")
     p.add_argument("--svg", metavar="OUT.svg", default=None)
     p.set_defaults(func=_cmd_simulate)

@@ -18,7 +18,7 @@ from starlette.concurrency import run_in_threadpool
 from service.errors import PlanNotFound
 from service.store import PlanStore
 
-__all__ = ["CachedPlan", "ContextCache"]
+__all__ = ["CachedPlan", "ContextCache", "build_game_grid"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,9 @@ class ContextCache:
         self.size = size
         self._entries: OrderedDict[str, CachedPlan] = OrderedDict()
         self._building: dict[tuple[str, bool], asyncio.Future[CachedPlan]] = {}
+        # issue 8: game grids per plan, game policies per (plan, guard_speed, dt)
+        self._game: OrderedDict[tuple[Any, ...], Any] = OrderedDict()
+        self._game_building: dict[tuple[Any, ...], asyncio.Future[Any]] = {}
 
     def _remember(self, plan_id: str, entry: CachedPlan) -> None:
         self._entries[plan_id] = entry
@@ -104,3 +107,82 @@ class ContextCache:
             return built
         finally:
             del self._building[key]
+
+
+def build_game_grid(document: dict[str, Any]) -> Any:
+    """The pursuit game's grid of a stored plan (issue 8), as ``speeds.game`` was computed.
+
+    Uses the document's polygon, route, ``intruder_speed`` (default 1.0) and
+    ``speeds.game.resolution``; the other discretisation options are the defaults of
+    :func:`proute.game.build_grid` (the ones :func:`proute.game.attach_game` used).
+
+    Raises
+    ------
+    InvalidState
+        A malformed document.
+    """
+    import numpy as np
+
+    from proute.errors import InvalidState
+    from proute.game import build_grid
+    from proute.geometry import Environment
+    from proute.route import Route
+
+    try:
+        env = Environment(document["polygon"])
+        route_doc = document["route"]
+        route = Route(
+            np.asarray(route_doc["vertices"], dtype=float).reshape(-1, 2),
+            np.asarray(route_doc["edges"], dtype=np.int64).reshape(-1, 2),
+        )
+        resolution = float(document["speeds"]["game"]["resolution"])
+        intruder_speed = float(document.get("intruder_speed", 1.0))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InvalidState(f"malformed plan document: {exc!r}") from exc
+    return build_grid(env, route, resolution=resolution, intruder_speed=intruder_speed)
+
+
+async def _game_get(cache: ContextCache, key: tuple[Any, ...], build: Any) -> Any:
+    """LRU lookup in the game cache; concurrent misses on one key share one build."""
+    hit = cache._game.get(key)
+    if hit is not None:
+        cache._game.move_to_end(key)
+        return hit
+    pending = cache._game_building.get(key)
+    if pending is not None:
+        return await asyncio.shield(pending)
+    future: asyncio.Future[Any] = asyncio.get_running_loop().create_future()
+    cache._game_building[key] = future
+    try:
+        built = await run_in_threadpool(build)
+    except BaseException as exc:
+        future.set_exception(exc)
+        future.exception()
+        raise
+    else:
+        future.set_result(built)
+        cache._game[key] = built
+        cache._game.move_to_end(key)
+        while len(cache._game) > 2 * cache.size:
+            cache._game.popitem(last=False)
+        return built
+    finally:
+        del cache._game_building[key]
+
+
+async def game_policy(
+    cache: ContextCache, plan_id: str, document: dict[str, Any], guard_speed: float, dt: float
+) -> Any:
+    """The cached :class:`proute.game.GamePolicy` of a plan for (guard_speed, dt).
+
+    The grid is built once per plan and the policy (its fixed point) once per
+    ``(plan_id, guard_speed, dt)``, in a thread (never in the event loop).
+    """
+    from proute.game import GamePolicy
+
+    grid = await _game_get(cache, ("grid", plan_id), lambda: build_game_grid(document))
+    return await _game_get(
+        cache,
+        ("policy", plan_id, float(guard_speed), float(dt)),
+        lambda: GamePolicy(grid, float(guard_speed), dt=float(dt)),
+    )

@@ -157,3 +157,104 @@ def test_attach_game_reports_speeds_game() -> None:
     game = p.to_dict()["speeds"]["game"]
     assert game["v_estimate"] == 0.0 and game["v_conservative"] == 0.0
     assert game["resolution"] == 0.5
+
+
+@pytest.fixture(scope="module")
+def corridor_game() -> tuple:
+    from proute.tracking import TrackingContext
+
+    env = environment("rooms_corridor")
+    route = _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]])
+    grid = build_grid(env, route)
+    result = game_speed(env, route, grid=grid)
+    assert math.isfinite(result.v_conservative)
+    return TrackingContext.build(env, route, 2.0, 1.0), grid, result
+
+
+@pytest.mark.parametrize("strategy", ["random_waypoints", "greedy_escape", "worst_pair_shuttle"])
+def test_simulator_game_guard_keeps_sight(corridor_game: tuple, strategy: str) -> None:
+    from proute.simulate import simulate
+
+    ctx, grid, result = corridor_game
+    speed = 1.1 * result.v_conservative
+    r = simulate(
+        ctx, strategy, guard="game", guard_speed=speed, dt=0.05, steps=200, seed=3, game_grid=grid
+    )
+    assert r.los_fraction == 1.0 and r.first_loss is None
+    assert r.off_route == 0 and r.speed_cap_violations == 0 and r.intruder_violations == 0
+    assert r.max_guard_speed <= speed * (1 + 1e-9)
+    assert r.to_dict()["start_rule"] == "game"
+
+
+def test_simulator_rejects_unknown_guard(corridor_game: tuple) -> None:
+    from proute.errors import InvalidOption
+    from proute.simulate import simulate
+
+    with pytest.raises(InvalidOption):
+        simulate(corridor_game[0], "random_waypoints", guard="oracle", steps=1)
+
+
+def test_game_state_is_validated(corridor_game: tuple) -> None:
+    from proute.errors import InvalidState
+
+    _, grid, result = corridor_game
+    policy = GamePolicy(grid, 1.1 * result.v_conservative, dt=0.05)
+    state = policy.initial_state([4.5, 2.0])
+    other = GamePolicy(grid, 2.2 * result.v_conservative, dt=0.05)
+    for bad in (
+        {**state, "path": [10**6]},
+        {**state, "travelled": -1.0},
+        {**state, "key": {**state["key"], "dt": 0.1}},
+        {**state, "strategy": "paper"},
+    ):
+        with pytest.raises(InvalidState):
+            policy.advance(bad, [4.5, 2.0])
+    with pytest.raises(InvalidState):
+        other.advance(state, [4.5, 2.0])
+
+
+def test_graded_multi_step_game_policy_keeps_sight() -> None:
+    # guard-chosen step lengths and a mesh graded toward reflex vertices (issue 8 (a)):
+    # still a sound bound, checked by running its policy against a wall-hugging intruder
+    env = environment("rooms_corridor")
+    route = _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]])
+    grid = build_grid(env, route, resolution=0.5, reach_levels=(1.0, 0.5), grade_reflex=1)
+    assert len(grid.step_fractions) > 1
+    result = game_speed(env, route, grid=grid)
+    assert math.isfinite(result.v_conservative)
+    policy = GamePolicy(grid, 1.1 * result.v_conservative, dt=0.05)
+    assert policy.guaranteed
+    tour = [[3.95, 2.6], [3.95, 2.45], [8.05, 2.45], [8.05, 2.6], [11.5, 3.8], [8.05, 2.6]]
+    tour += [[8.05, 2.45], [3.95, 2.45], [3.95, 2.6], [0.5, 0.2]]
+    x = np.array([3.9, 3.5])
+    state = policy.initial_state(x)
+    goal = 0
+    for _ in range(600):
+        if float(np.hypot(*(np.array(tour[goal]) - x))) == 0.0:
+            goal = (goal + 1) % len(tour)
+        step = np.array(tour[goal]) - x
+        x = x + step / float(np.hypot(*step)) * min(float(np.hypot(*step)), 0.05)
+        assert env.contains_point(x)
+        state, move = policy.advance(state, x)
+        assert move is None or move.safe
+        assert env.sees(policy.position(state), x)
+
+
+def test_cli_simulate_game_guard(tmp_path, capsys) -> None:
+    import argparse
+    import json
+
+    from proute.pipeline import plan
+    from service.cli_simulate import add_simulate_command
+
+    doc = attach_game(plan(environment("l_shape").vertices.tolist(), seed=1), resolution=0.5)
+    plan_file = tmp_path / "plan.json"
+    plan_file.write_text(json.dumps(doc.to_dict()))
+    parser = argparse.ArgumentParser()
+    add_simulate_command(parser.add_subparsers(dest="command"))
+    argv = ["simulate", str(plan_file), "--intruder", "greedy_escape", "--guard", "game"]
+    args = parser.parse_args([*argv, "--steps", "40"])
+    assert args.func(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["start_rule"] == "game" and out["los_fraction"] == 1.0
+    assert out["guard_speed"] == 0.0  # the plan's speeds.game.v_conservative

@@ -20,6 +20,14 @@ Time step
     ``m`` = ``intruder_reach`` cells (default 2). The guard moves at most ``v_g tau`` along
     the tree; moving only between samples, its speed is quantised to about
     ``delta / tau = v_I delta / (m h)`` (``v_I / 16`` with the defaults ``delta = h / 8``).
+Step levels and grading (the conservative game; :mod:`proute.game.solve`)
+    ``reach_levels`` (default ``(1.0,)``): fractions f of the step the guard may choose;
+    at level f the intruder in c runs ``f m s_c`` (s_c the side of c's square when
+    grading, else h) and
+    ``N_C`` and ``sees_reach`` are computed per level (``level_reach``, ``level_sees``).
+    ``grade_reflex`` (default 0): squares within one side of a reflex vertex are split
+    into quarters that many times, so cells and their steps shrink toward reflex
+    vertices (where the guard has to stand on an essential cut to see both edges).
 Intruder moves
     ``N_C(c)``: every cell meeting the component of ``(c + disc(R_I)) ∩ P`` that holds c.
     That set contains every point reachable from c along a path of length <= R_I inside P
@@ -284,7 +292,18 @@ class GameGrid:
     sees_centre, sees_cell, sees_reach
         (G, C) visibility tables (module docstring).
     reach_conservative, reach_estimate
-        (C, C) CSR boolean matrices of N_C and N_E (diagonal included).
+        (C, C) CSR boolean matrices of N_C and N_E (diagonal included); row c of N_C uses
+        c's own reach ``reach_levels[cell_level[c]] * m h``.
+    reach_levels
+        (L,) the step levels f of the conservative game, descending: at level f the
+        intruder in cell c runs for ``f m s_c / v_I`` (s_c its square's side).
+    level_reach, level_sees
+        Per level: N_C (C, C) at reach ``f m s_c``, and (L, G, C) "g sees every cell of
+        that neighbourhood whole. ``sees_reach`` is their union over levels (a state is
+        initially safe when some level's neighbourhood is seen whole).
+    step_fractions, cell_step
+        (K,) distinct step durations over ``tau``, descending; (L, C) the index of cell
+        c's duration at each level.
     seconds
         Time to build.
     """
@@ -309,7 +328,17 @@ class GameGrid:
     sees_reach: BoolArray
     reach_conservative: sparse.csr_array
     reach_estimate: sparse.csr_array
+    reach_levels: FloatArray
+    level_reach: tuple[sparse.csr_array, ...]
+    level_sees: BoolArray
+    step_fractions: FloatArray
+    cell_step: IntArray
     seconds: float
+
+    @property
+    def step_durations(self) -> FloatArray:
+        """(K,) the conservative game's distinct step durations (``<= tau``)."""
+        return self.tau * self.step_fractions
 
     @property
     def n_cells(self) -> int:
@@ -423,10 +452,13 @@ def _cell_vertices(cells: NDArray[np.object_], tol: float) -> tuple[FloatArray, 
 
 
 def _reach_conservative(
-    env: Environment, cells: NDArray[np.object_], radius: float
+    env: Environment, cells: NDArray[np.object_], radius: float | FloatArray
 ) -> sparse.csr_array:
-    """N_C: cells meeting the component of (c + disc(radius)) ∩ P holding c."""
-    grown = radius / math.cos(math.pi / (4 * _QUAD_SEGS)) * (1 + 1e-9) + env.eps
+    """N_C: cells meeting the component of (c + disc(radius)) ∩ P holding c (per cell)."""
+    grown = (
+        np.asarray(radius, dtype=float) / math.cos(math.pi / (4 * _QUAD_SEGS)) * (1 + 1e-9)
+        + env.eps
+    )
     buf = shapely.intersection(shapely.buffer(cells, grown, quad_segs=_QUAD_SEGS), env.shape)
     parts, owner = shapely.get_parts(buf, return_index=True)
     poly = shapely.get_type_id(parts) == 3
@@ -443,6 +475,40 @@ def _reach_conservative(
     mat.sum_duplicates()
     mat.data[:] = 1.0
     return mat
+
+
+def _level_reach(
+    env: Environment,
+    cells: NDArray[np.object_],
+    reach: FloatArray,
+    levels: FloatArray,
+    sees_cell: BoolArray,
+) -> tuple[list[sparse.csr_array], BoolArray, FloatArray, IntArray]:
+    """N_C at every step level, and who sees each neighbourhood whole.
+
+    ``reach`` (C,) is each cell's full reach (``m`` times its square's side). Returns
+    (N_C per level, sees_reach (L, G, C), the distinct step fractions of ``tau`` in
+    descending order, (L, C) each cell's step at each level as an index into them).
+    """
+    unseen = (~sees_cell).T.astype(np.float32)  # (C, G)
+    mats, seen = [], []
+    for f in levels:
+        mat = _reach_conservative(env, cells, float(f) * reach)
+        mats.append(mat)
+        seen.append(((mat @ unseen) < 0.5).T)
+    fraction = levels[:, None] * (reach / float(reach.max()))[None, :]
+    distinct, index = np.unique(-np.round(fraction, 12), return_inverse=True)
+    return mats, np.ascontiguousarray(np.stack(seen)), -distinct, index.reshape(fraction.shape)
+
+
+def _near_reflex(env: Environment, nominal: FloatArray, sides: FloatArray) -> BoolArray:
+    """Squares within one side of a reflex vertex (to be graded toward it)."""
+    idx = np.asarray(env.reflex_vertices, dtype=np.int64)
+    if idx.size == 0:
+        return np.zeros(len(nominal), dtype=bool)
+    r = env.vertices[idx]
+    gap = np.abs(nominal[:, None, :] - r[None, :, :]).max(axis=2) - 0.5 * sides[:, None]
+    return (gap < sides[:, None]).any(axis=1)
 
 
 def _reach_estimate(
@@ -523,6 +589,8 @@ def build_grid(
     intruder_reach: float = 2.0,
     guard_step: float | None = None,
     max_split: int = 3,
+    reach_levels: tuple[float, ...] = (1.0,),
+    grade_reflex: int = 0,
 ) -> GameGrid:
     """Discretise P and the route for the game (module docstring; issue 8).
 
@@ -542,6 +610,14 @@ def build_grid(
         delta: the largest sample spacing along route edges (default ``h / 8``).
     max_split
         A cell that no sample sees whole is split into quarters, up to this depth.
+    reach_levels
+        Fractions f in (0, 1] of ``tau`` for the conservative game's adaptive step: each
+        cell gets the largest f such that some sample sees every cell within ``f m h``
+        of it whole (the smallest f when none does). ``(1.0,)`` is a uniform step.
+    grade_reflex
+        Squares within one side of a reflex vertex are split into quarters, this many
+        times (a mesh graded toward reflex vertices; at most ``max_split``). With
+        grading a cell's reach is ``m`` times its own square's side (else ``m h``).
 
     Returns
     -------
@@ -565,6 +641,13 @@ def build_grid(
     ):
         if not (math.isfinite(value) and value > 0):
             raise InvalidOption(f"{name} must be a positive number, got {value}", field=name)
+    levels = np.array(sorted({float(f) for f in reach_levels}, reverse=True))
+    if len(levels) == 0 or not (
+        np.isfinite(levels).all() and levels.min() > 0 and levels.max() <= 1
+    ):
+        raise InvalidOption(
+            f"reach_levels must be fractions in (0, 1], got {reach_levels}", field="reach_levels"
+        )
     if route.n_vertices == 0:
         raise InvalidOption("the route has no vertex", field="route")
     samples, sample_edges, owner = _samples(route, delta)
@@ -575,6 +658,8 @@ def build_grid(
         centres = _cell_centres(cells, nominal)
         sees_centre, sees_cell = _cell_visibility(env, samples, cells, centres, h)
         seen = sees_cell.any(axis=0) | (depth == max_split)
+        if depth < min(grade_reflex, max_split):
+            seen &= ~_near_reflex(env, nominal, sides)
         done.append(
             (cells[seen], nominal[seen], sides[seen], sees_centre[:, seen], sees_cell[:, seen])
         )
@@ -588,10 +673,14 @@ def build_grid(
     sees_centre = np.hstack([d[3] for d in done])
     sees_cell = np.hstack([d[4] for d in done])
     reach = intruder_reach * h
-    n_c = _reach_conservative(env, cells, reach)
-    n_e = _reach_estimate(n_c, nominal, reach)
-    hidden = n_c @ (~sees_cell).T.astype(np.float32)  # (C, G): unseen cells of N_C(c)
-    sees_reach = (hidden < 0.5).T
+    own = sides if grade_reflex > 0 else np.full(len(cells), h)  # graded: reach ~ cell side
+    mats, sees_levels, steps, cell_step = _level_reach(
+        env, cells, intruder_reach * own, levels, sees_cell
+    )
+    uniform = levels[0] == 1.0 and bool((own == h).all())
+    n_e = _reach_estimate(
+        mats[0] if uniform else _reach_conservative(env, cells, reach), nominal, reach
+    )
     return GameGrid(
         env=env,
         route=route,
@@ -610,8 +699,13 @@ def build_grid(
         distances=distances,
         sees_centre=np.ascontiguousarray(sees_centre),
         sees_cell=np.ascontiguousarray(sees_cell),
-        sees_reach=np.ascontiguousarray(sees_reach),
-        reach_conservative=n_c,
+        sees_reach=np.ascontiguousarray(sees_levels.any(axis=0)),
+        reach_conservative=mats[0],
         reach_estimate=n_e,
+        reach_levels=levels,
+        level_reach=tuple(mats),
+        level_sees=sees_levels,
+        step_fractions=steps,
+        cell_step=cell_step,
         seconds=time.perf_counter() - start,
     )

@@ -27,14 +27,40 @@ Conservative (guard moves first, whole cells, whole moves)
     up to (1 + sqrt(2) / m) times faster; the gap closes as h -> 0 with m -> infinity
     (:func:`game_convergence` doubles m every two halvings of h).
 
-Every conservative-safe state is estimate-safe (same witness g', ``N_E`` within ``N_C``,
-seeing a cell whole includes its centre), so v_conservative >= v_estimate; the solver
-bisects the conservative speed above the estimate's bracket and keeps the inequality.
+Step lengths chosen by the guard (``grid.reach_levels``, default one level)
+    With levels f_1 > f_2 > ..., a state (g, c) also survives when, for some level f,
+    the conditions above hold for a step of duration ``f m s_c / v_I`` (s_c the side of
+    c's square), with ``N_C`` at reach ``f m s_c`` and the guard's reach ``v_g`` times
+    that duration. The argument above is per step, so it holds for any durations
+    bounded below: the bound stays valid. Short steps shrink the neighbourhood the guard
+    must see whole (near reflex vertices, and in pockets seen from a single route point,
+    it is only seen from one sample at the full step, and no hand-over exists), at the
+    price of a larger cell uncertainty (the intruder crosses a cell in one short step).
+    With a mesh graded toward reflex vertices (``build_grid(grade_reflex=...)``) this
+    makes the bound finite where the uniform one is not (bench/game.py).
+
+Which value is a bound
+    Only ``v_conservative`` is: a guard at that speed provably keeps LOS at all times
+    (from a start in the safe set, up to ``eps``). The estimate is neither an upper nor a
+    lower bound. The issue's "literal" variant (intruder moves first to a cell of N_C(c);
+    the guard then moves seeing that new cell whole along its move) is **not** a bound
+    of the continuous game either: it checks the intruder only at step ends, while in
+    continuous time the guard has to react before the step ends (at k tau + epsilon the
+    intruder can already be in a cell adjacent to c that g does not see); it is the
+    estimate with whole cells. It is not computed. Cell splitting alone cannot repair
+    the uniform bound either: on the shared polygons every cell is seen whole by some
+    sample after splitting; what fails is seeing the step's whole neighbourhood.
+    With one level and no grading, every conservative-safe state is estimate-safe (same witness g',
+    ``N_E`` within ``N_C``, seeing a cell whole includes its centre), so
+    v_conservative >= v_estimate; with several levels that need not hold, and the
+    reported estimate is capped at v_conservative (the true minimum speed is at most the
+    bound).
 
 Fixed points are computed by Kleene iteration from ``S_0`` (bounded by G * C rounds, as
 each round removes a state or stops) with dense float32 products for "some sample within
 r" and sparse products for "every cell of N(c)". Speeds are searched over the sorted
-distinct sample-to-sample tree distances (the only values where the answer can change),
+distinct sample-to-sample tree distances over each step duration (the only values where
+the answer can change),
 so each bisection is exact on the grid up to ``tolerance``, warm-started from the safe set
 of the slowest feasible speed found so far (a superset of every slower speed's safe set).
 """
@@ -105,10 +131,10 @@ class _Components:
 
     label: NDArray[np.int32]  # (G, C) global component id, -1 outside sees_reach
     count: int
+    cell: IntArray  # (count,) the cell of each component
 
 
-def _components(grid: GameGrid) -> _Components:
-    mask = grid.sees_reach
+def _components(grid: GameGrid, mask: BoolArray) -> _Components:
     n_g, n_c = mask.shape
     parent = np.arange(n_g)
     if grid.n_samples > 1:
@@ -121,7 +147,12 @@ def _components(grid: GameGrid) -> _Components:
     label = np.full((n_g, n_c), -1, dtype=np.int32)
     uniq, inverse = np.unique(keys[mask], return_inverse=True)
     label[mask] = inverse.ravel().astype(np.int32)
-    return _Components(label, len(uniq))
+    return _Components(label, len(uniq), (uniq % max(n_c, 1)).astype(np.int64))
+
+
+def _reach_matrix(grid: GameGrid, radius: float) -> NDArray[np.float32]:
+    """(G, G) float32: sample g' within tree distance ``radius`` of g."""
+    return (grid.distances <= radius * (1 + 1e-12) + grid.env.eps).astype(np.float32)
 
 
 def _check_time(deadline: float) -> None:
@@ -132,17 +163,32 @@ def _check_time(deadline: float) -> None:
 def _fixed_point(
     grid: GameGrid,
     game: Game,
-    radius: float,
+    radii: Any,
     start: BoolArray,
-    comps: _Components | None,
+    comps: tuple[_Components, ...] | None,
     deadline: float,
     stop_when_infeasible: bool = True,
 ) -> SafeSet:
-    """Greatest fixed point below ``start`` (which must contain it) at reach ``radius``."""
-    reach = (grid.distances <= radius * (1 + 1e-12) + grid.env.eps).astype(np.float32)
+    """Greatest fixed point below ``start`` (which must contain it).
+
+    ``radii``: the guard's reach per step, one value for the estimate, one per entry of
+    ``grid.step_fractions`` for the conservative game (NaN: that step is not allowed).
+    """
+    r = np.atleast_1d(np.asarray(radii, dtype=float))
     s = start.copy()
     n_g, n_c = s.shape
     rounds = 0
+    if game == "estimate":
+        reach = _reach_matrix(grid, float(r[0]))
+    else:
+        assert comps is not None
+        reaches = {k: _reach_matrix(grid, float(r[k])) for k in range(len(r)) if r[k] == r[k]}
+        plans = []
+        for lv, comp in enumerate(comps):
+            comp_step = grid.cell_step[lv][comp.cell]
+            groups = [(k, np.nonzero(comp_step == k)[0]) for k in reaches]
+            plans.append((comp, [(k, cols) for k, cols in groups if cols.size]))
+        rows = np.broadcast_to(np.arange(n_g)[:, None], (n_g, n_c))
     for rounds in range(1, n_g * n_c + 2):
         _check_time(deadline)
         if game == "estimate":
@@ -150,24 +196,41 @@ def _fixed_point(
             bad = grid.reach_estimate @ (~some).T.astype(np.float32)  # (C, G)
             new = s & (bad.T < 0.5)
         else:
-            assert comps is not None
-            bad = grid.reach_conservative @ (~s).T.astype(np.float32)
-            good = (bad.T < 0.5) & grid.sees_reach  # every next cell safe from g'
-            label = comps.label
-            gi, ci = np.nonzero(good)
-            expanded = np.zeros((n_g, comps.count), dtype=np.float32)
-            expanded[gi, label[gi, ci]] = 1.0
-            hit = reach @ expanded  # (G, Q)
-            rows = np.broadcast_to(np.arange(n_g)[:, None], label.shape)
-            some = np.where(label >= 0, hit[rows, np.maximum(label, 0)] > 0.5, False)
+            some = np.zeros_like(s)
+            unsafe = (~s).T.astype(np.float32)
+            for lv, (comp, groups) in enumerate(plans):
+                if not groups:
+                    continue
+                bad = grid.level_reach[lv] @ unsafe
+                good = (bad.T < 0.5) & grid.level_sees[lv]  # every next cell safe from g'
+                label = comp.label
+                gi, ci = np.nonzero(good)
+                expanded = np.zeros((n_g, comp.count), dtype=np.float32)
+                expanded[gi, label[gi, ci]] = 1.0
+                hit = np.zeros((n_g, comp.count), dtype=bool)
+                for k, cols in groups:
+                    hit[:, cols] = (reaches[k] @ expanded[:, cols]) > 0.5  # (G, Q_k)
+                some |= np.where(label >= 0, hit[rows, np.maximum(label, 0)], False)
             new = s & some
         feasible = bool(new.any(axis=0).all())
         if np.array_equal(new, s):
-            return SafeSet(game, radius, new, feasible, rounds)
+            return SafeSet(game, float(r[0]), new, feasible, rounds)
         s = new
         if stop_when_infeasible and not feasible:
-            return SafeSet(game, radius, s, False, rounds)
-    return SafeSet(game, radius, s, bool(s.any(axis=0).all()), rounds)
+            return SafeSet(game, float(r[0]), s, False, rounds)
+    return SafeSet(game, float(r[0]), s, bool(s.any(axis=0).all()), rounds)
+
+
+def _all_components(grid: GameGrid) -> tuple[_Components, ...]:
+    return tuple(_components(grid, grid.level_sees[lv]) for lv in range(len(grid.reach_levels)))
+
+
+def _level_radii(grid: GameGrid, game: Game, guard_speed: float) -> NDArray[np.float64]:
+    """The guard's reach per step at ``guard_speed``: v_g tau, or v_g times each duration."""
+    cap = float(grid.distances.max()) + 1.0
+    if game == "estimate":
+        return np.array([min(guard_speed * grid.tau, cap)])
+    return np.minimum(guard_speed * grid.step_durations, cap)
 
 
 def _initial(grid: GameGrid, game: Game) -> BoolArray:
@@ -194,17 +257,28 @@ def safe_set(grid: GameGrid, game: Game, guard_speed: float) -> SafeSet:
         raise InvalidOption(f"unknown game {game!r}", field="game")
     if not guard_speed >= 0:
         raise InvalidOption(f"guard_speed must be >= 0, got {guard_speed}", field="guard_speed")
-    radius = min(guard_speed * grid.tau, float(grid.distances.max()) + 1.0)
-    comps = _components(grid) if game == "conservative" else None
+    comps = _all_components(grid) if game == "conservative" else None
     return _fixed_point(
-        grid, game, radius, _initial(grid, game), comps, math.inf, stop_when_infeasible=False
+        grid,
+        game,
+        _level_radii(grid, game, float(guard_speed)),
+        _initial(grid, game),
+        comps,
+        math.inf,
+        stop_when_infeasible=False,
     )
 
 
-def _radii(grid: GameGrid) -> NDArray[np.float64]:
+def _speeds(grid: GameGrid, game: Game) -> NDArray[np.float64]:
+    """Candidate guard speeds: where some step's reach meets a sample-to-sample distance."""
     d = grid.distances[np.triu_indices(grid.n_samples, 1)]
     tol = max(grid.env.eps, 1e-12 * grid.resolution)
-    return np.unique(np.r_[0.0, np.round(d / tol) * tol])
+    d = np.unique(np.r_[0.0, np.round(d / tol) * tol])
+    if game == "estimate":
+        taus = np.array([grid.tau])
+    else:
+        taus = grid.step_durations
+    return np.unique(np.concatenate([d / t for t in taus]))
 
 
 @dataclass
@@ -218,19 +292,21 @@ class _Search:
 def _bisect(
     grid: GameGrid,
     game: Game,
-    radii: NDArray[np.float64],
+    speeds: NDArray[np.float64],
     lo: int,
     tolerance: float,
     deadline: float,
     max_tests: int,
 ) -> _Search:
-    comps = _components(grid) if game == "conservative" else None
+    comps = _all_components(grid) if game == "conservative" else None
+    radii = speeds  # bisection over candidate speeds (the name is kept for the bracket)
     search = _Search(lo, len(radii), None)
     start = _initial(grid, game)
 
     def test(k: int) -> bool:
         base = search.best.safe if search.best is not None else start
-        result = _fixed_point(grid, game, float(radii[k]), base, comps, deadline)
+        level = _level_radii(grid, game, float(speeds[k]))
+        result = _fixed_point(grid, game, level, base, comps, deadline)
         search.rounds += result.iterations
         if result.feasible:
             search.hi, search.best = k, result
@@ -310,8 +386,8 @@ def _json_speed(v: float) -> float | None:
     return None if math.isinf(v) else float(v)
 
 
-def _speed(radii: NDArray[np.float64], k: int, tau: float) -> float:
-    return math.inf if k >= len(radii) else float(radii[k]) / tau
+def _speed(speeds: NDArray[np.float64], k: int) -> float:
+    return math.inf if k >= len(speeds) else float(speeds[k])
 
 
 def game_speed(
@@ -381,26 +457,32 @@ def game_speed(
             guard_step=guard_step,
         )
     deadline = time.perf_counter() + time_limit_s
-    radii = _radii(grid)
+    speeds_est = _speeds(grid, "estimate")
+    speeds_cons = _speeds(grid, "conservative")
     status = "ok"
     rounds = 0
-    est = _Search(-1, len(radii), None)
-    cons = _Search(-1, len(radii), None)
+    est = _Search(-1, len(speeds_est), None)
+    cons = _Search(-1, len(speeds_cons), None)
     try:
-        est = _bisect(grid, "estimate", radii, -1, tolerance, deadline, max_tests)
+        est = _bisect(grid, "estimate", speeds_est, -1, tolerance, deadline, max_tests)
         rounds += est.rounds
         if conservative:
-            cons = _bisect(grid, "conservative", radii, est.lo, tolerance, deadline, max_tests)
+            # one uniform step: conservative-safe implies estimate-safe (module docstring),
+            # so the estimate's infeasible speeds are infeasible here too
+            lo = -1
+            if len(grid.step_fractions) == 1 and est.lo >= 0:
+                lo = int(np.searchsorted(speeds_cons, speeds_est[est.lo], side="right")) - 1
+            cons = _bisect(grid, "conservative", speeds_cons, lo, tolerance, deadline, max_tests)
             rounds += cons.rounds
     except _Timeout:
         status = "time_limit"
     tau = grid.tau
-    v_est = _speed(radii, est.hi, tau)
-    v_cons = _speed(radii, cons.hi, tau) if conservative else math.nan
-    if conservative and v_cons < v_est:  # a feasible conservative speed is feasible here too
+    v_est = _speed(speeds_est, est.hi)
+    v_cons = _speed(speeds_cons, cons.hi) if conservative else math.nan
+    if conservative and v_cons < v_est:  # the true minimum speed is <= the certified bound
         v_est = v_cons
-    searches = (est, cons) if conservative else (est,)
-    if status == "ok" and any(_open(radii, s, tolerance) for s in searches):
+    searches = ((speeds_est, est), (speeds_cons, cons)) if conservative else ((speeds_est, est),)
+    if status == "ok" and any(_open(sp, se, tolerance) for sp, se in searches):
         status = "test_limit"
     return GameResult(
         v_estimate=v_est,
@@ -408,8 +490,8 @@ def game_speed(
         resolution=grid.resolution,
         seconds=time.perf_counter() - start + (grid.seconds if grid is not None else 0.0),
         status=status,
-        estimate_bracket=(_bracket_lo(radii, est.lo, tau), v_est),
-        conservative_bracket=(_bracket_lo(radii, cons.lo, tau), v_cons),
+        estimate_bracket=(_bracket_lo(speeds_est, est.lo), v_est),
+        conservative_bracket=(_bracket_lo(speeds_cons, cons.lo), v_cons),
         n_cells=grid.n_cells,
         n_samples=grid.n_samples,
         tau=tau,
@@ -428,8 +510,8 @@ def _open(radii: NDArray[np.float64], search: _Search, tolerance: float) -> bool
     return bool(r_hi - radii[max(search.lo, 0)] > tolerance * r_hi)
 
 
-def _bracket_lo(radii: NDArray[np.float64], k: int, tau: float) -> float:
-    return math.nan if k < 0 else float(radii[k]) / tau
+def _bracket_lo(speeds: NDArray[np.float64], k: int) -> float:
+    return math.nan if k < 0 else float(speeds[k])
 
 
 def game_convergence(

@@ -2,6 +2,16 @@
 
 Stateless: the response's ``state`` is signed (:mod:`service.state`) and the client sends
 it back unchanged, so any replica sharing the store (and key) can answer the next step.
+
+``strategy: "game"`` (issue 8) uses the pursuit game's guard policy
+(:class:`proute.game.GamePolicy`) of a plan computed with ``game.enabled``: the policy is
+built from the plan's ``speeds.game.resolution`` and cached per (plan, guard_speed, dt)
+(:func:`service.contexts.game_policy`); ``guard_speed: null`` means the plan's
+``speeds.game.v_conservative`` (its v' when that is null). The state is
+``{"strategy": "game", "path", "travelled", "wait", "key"}``, signed like the paper's; a
+state issued for other parameters (guard_speed, dt) or another strategy is refused with
+422 ``invalid_state``, a start whose intruder cell has no safe guard sample with 409
+``no_feasible_start``.
 """
 
 from __future__ import annotations
@@ -10,8 +20,8 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends
 
-from proute.errors import InvalidOption
-from service.contexts import ContextCache
+from proute.errors import InvalidOption, InvalidState, NoFeasibleStart, OutsidePolygon
+from service.contexts import ContextCache, game_policy
 from service.deps import get_cache, get_signer
 from service.errors import NotImplementedYet
 from service.planning import finite
@@ -27,10 +37,18 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
 }
 
 
-def _tracking_available() -> bool:
-    from service.planning import _optional_module
+_TRACKING_FOUND = False
 
-    return _optional_module("proute.tracking") is not None
+
+def _tracking_available() -> bool:
+    # Only a positive answer is remembered (the module cannot disappear once imported);
+    # the import machinery is not consulted again on the hot path.
+    global _TRACKING_FOUND
+    if not _TRACKING_FOUND:
+        from service.planning import _optional_module
+
+        _TRACKING_FOUND = _optional_module("proute.tracking") is not None
+    return _TRACKING_FOUND
 
 
 @router.post("/track", response_model=TrackResponse, responses=_ERRORS, summary="One tracking step")
@@ -42,19 +60,7 @@ async def track(
     """Start tracking (``state: null``) or advance the guard by one step of ``dt``."""
     entry = await cache.get(body.plan_id, with_context=False)  # 404 first
     if body.strategy == "game":
-        if entry.document.get("speeds", {}).get("game") is None:
-            raise InvalidOption(
-                f'strategy "game" needs a plan computed with game.enabled; plan '
-                f"{body.plan_id} has no game data",
-                code="no_game_data",
-                field="strategy",
-            )
-        # Extension point for the pursuit-game engineer: the game policy's step goes here.
-        raise InvalidOption(
-            'strategy "game" has not landed in this build yet',
-            code="game_unavailable",
-            field="strategy",
-        )
+        return await _track_game(body, entry.document, cache, signer)
     library_state = None if body.state is None else signer.verify(body.plan_id, body.state)
     if not _tracking_available():
         raise NotImplementedYet("tracking (proute.tracking) has not landed in this build yet")
@@ -71,3 +77,66 @@ async def track(
     out = finite(step.to_dict())
     out["state"] = signer.sign(body.plan_id, out["state"])
     return out
+
+
+def _game_speed(body: TrackRequest, document: dict[str, Any]) -> float:
+    if body.guard_speed is not None:
+        return float(body.guard_speed)
+    speeds = document.get("speeds", {})
+    for value in (speeds.get("game", {}).get("v_conservative"), speeds.get("v_prime")):
+        if value is not None:
+            return float(value)
+    raise InvalidOption(
+        'strategy "game" needs a guard_speed: this plan has no finite certified game speed '
+        "and no finite v'",
+        field="guard_speed",
+    )
+
+
+async def _track_game(
+    body: TrackRequest, document: dict[str, Any], cache: ContextCache, signer: StateSigner
+) -> dict[str, Any]:
+    """One step (or the start) of the pursuit game's guard policy (module docstring)."""
+    if document.get("speeds", {}).get("game") is None:
+        raise InvalidOption(
+            f'strategy "game" needs a plan computed with game.enabled; plan '
+            f"{body.plan_id} has no game data",
+            code="no_game_data",
+            field="strategy",
+        )
+    speed = _game_speed(body, document)
+    library_state = None if body.state is None else signer.verify(body.plan_id, body.state)
+    policy = await game_policy(cache, body.plan_id, document, speed, body.dt)
+    env = policy.grid.env
+    x = [float(v) for v in body.intruder]
+    if not env.contains_point(x):
+        raise OutsidePolygon(f"intruder {x} is not in the polygon", field="intruder")
+    move = None
+    if library_state is None:
+        try:
+            state = policy.initial_state(x)
+        except InvalidState as exc:
+            raise NoFeasibleStart(
+                f"no safe guard sample of the game policy for this intruder start "
+                f"(guard_speed {speed:g}, dt {body.dt:g}): {exc.message}",
+                constraint="game_safe_set",
+            ) from None
+    else:
+        state, move = policy.advance(library_state, x)
+    guard = policy.position(state)
+    path = state["path"]
+    total = float(policy.grid.distances[path[0], path[-1]])
+    target = policy.grid.samples[path[-1]]
+    out = {
+        "guard": [float(guard[0]), float(guard[1])],
+        "visible": bool(env.sees(guard, x)),
+        "target": [float(target[0]), float(target[1])],
+        "reached": bool(float(state["travelled"]) >= total - 1e-12),
+        "active_pair": None,
+        "strategy": "game",
+        "guard_speed": speed,
+        "guaranteed": policy.guaranteed,
+        "decision": None if move is None else move.reason,
+        "state": signer.sign(body.plan_id, state),
+    }
+    return finite(out)
