@@ -262,6 +262,8 @@ def worst_pair(ctx: TrackingContext) -> int | None:
     geodesic = ctx.env.geodesic
     best, best_ratio = None, -1.0
     for q, pair in enumerate(ctx.pairs):
+        if not (pair.regions[0] and pair.regions[1]):
+            continue  # a one-ended pair (v'_ij = 0): nothing to shuttle between
         regions = [[ctx.pockets[m] for m in ids] for ids in pair.regions]
         distance = geodesic.region_distance(regions[0], regions[1])
         ratio = math.inf if distance <= ctx.env.eps else pair.length / distance

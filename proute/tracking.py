@@ -15,8 +15,14 @@ Decisions where the paper (Algorithm 4) is ambiguous
 ----------------------------------------------------
 Let rho = v'/v_I and, for an end e of a pair (i, j), d_e(x) = d(x, R'_ij(p_e)).
 
-1. *Candidate pairs.* Only pairs that can break line of sight take part: both regions
-   non-empty and L_ij > 0 (SPEC.md section 7 gives the others v'_ij = 0). The candidates
+1. *Candidate pairs.* Every pair with L_ij > 0 and at least one non-empty region. A
+   pair with one empty region (SPEC.md section 7 gives it v'_ij = 0: it adds nothing to
+   v') is kept *one-ended*: only its non-empty end constrains the guard (the empty end's
+   distance is ``inf``). Dropping it, as we did before, left the other vertex unwatched
+   wherever gamma_ij is the only pair path of that vertex through the guard: on
+   officelike_scot general_40_2 (refined plan, seed 1), the leaf edge from p(v(9, 21)) to
+   p(v(9, 19)) carries only pairs of v(9, 21), so nothing pulled the guard to p(v(9, 19))
+   when the intruder entered the corridor behind (9, 19). The candidates
    of a step are the pair paths through the guard's position: through the interior of its
    edge, or, when the guard is at a tree vertex (within ``eps``; e.g. a branching
    vertex), through that vertex, whichever edge the state names.
@@ -24,7 +30,7 @@ Let rho = v'/v_I and, for an end e of a pair (i, j), d_e(x) = d(x, R'_ij(p_e)).
    d_e(x_I(t+)) > eps; the active (pair, end) is the one with the largest decrease
    ("fastest approach"); ties go to the smaller d_e(x_I(t+)), then to the lower (pair
    index, end). ``"urgent"`` (the default, ours): the (pair, end) with the least slack
-   rho d_e(x_I(t+)) - d_tree(x_g, p_e), ties to the faster approach. Why: with the
+   rho d_e(x_I(t+)) - d_tree(x_g, core_e) (decision 7), ties to the faster approach. Why: with the
    paper's rule the target jumps when the active pair switches, the guard lags behind
    it, and once the intruder is inside R'_ij(p_i) (d = 0, no longer "approaching") a
    faster approach to another region takes over, so the guard never goes to p_i; on
@@ -35,8 +41,9 @@ Let rho = v'/v_I and, for an end e of a pair (i, j), d_e(x) = d(x, R'_ij(p_e)).
    if its path still passes through the guard (the guard keeps converging to its
    target, which moves with the intruder); otherwise the guard holds its position (every constraint
    d_tree(x_g, p_e) <= rho d_e that held still holds, as no distance decreased).
-4. *Target beyond the path's end.* The target is at tree distance
-   min(rho d_e(x_I(t+)), L_ij) from p_e: clamped to the far end of gamma_ij.
+4. *Target beyond the path's end.* The target is at tree distance a_e + rho d_e(x_I(t+))
+   from p_e (decision 7), clamped to the far end's core: at most L_ij - a_f (a_f of the
+   other end f) from p_e, or a_e when the two cores overlap.
 5. *v' unbounded* (rho = inf): the formula is kept, with inf * 0 = 0: the target is p_e
    while the intruder is inside R'_ij(p_e), else the far end; the default guard speed
    is unbounded too (the guard jumps to the target). *v' = 0* (or, more generally, no
@@ -51,7 +58,38 @@ Let rho = v'/v_I and, for an end e of a pair (i, j), d_e(x) = d(x, R'_ij(p_e)).
    the route meets the kernel.
 6. *Motion.* The guard moves along gamma_ij (a tree path through its position) toward
    the target by at most v_g dt of tree distance; ``reached`` means it is within
-   ``eps`` of the target after the move.
+   ``eps`` of the target after the move. A move that would pass a tree vertex stops
+   there, and the selection is made again at the vertex (its candidates: every pair path
+   through it) with the rest of the budget, at most ``_MAX_HOPS`` times per step. Without
+   this the guard passed p(v(12, 12)) on sbgdb_ortho srpg_iso_aligned0000041 (refined
+   plan, seed 1, random waypoints seed 1, step 875) onto an edge whose pairs require it to
+   stay at p(v(12, 12)) (the intruder was on the wall y = 12, in their region): the
+   step's candidates came from the edge it started on, which those pairs do not use.
+7. *Cores.* For an end e of gamma_ij, the core is the piece of gamma_ij from p_e that
+   stays in R(v(e)) (grown by eps), of length a_e: from any point of it v(e) casts no
+   shadow (SPEC.md section 4, closed wedge), so the guard serves v(e) there as well as
+   at p_e. Algorithm 4 measures the guard's distance to the core instead of to p_e (so
+   d_tree(x_g, core_e) <= rho d_e is the constraint, and the target is rho d_e beyond
+   the core). The paper's argument is unchanged (a path shortened at both ends by the
+   cores needs at most v'_ij), and the guard no longer walks past a representative of
+   another vertex that sits on the core: in officelike general_40_2 the whole leaf edge
+   below (9, 19) is in R(v(9, 21)), so no target lies inside that edge: the guard stays
+   at its top (p(v(9, 19)), or beyond on the edge across the corridor), which sees the
+   corridor behind (9, 19) and the room behind (9, 21), instead of walking down to
+   p(v(9, 21)) (random waypoints seed 1: LOS lost at step 969 before, at (9, 18.796)).
+   Algorithm 3 keeps the balls around p_e (stricter, so its guarantee still holds).
+
+Known limitations
+-----------------
+- The regions R' and the cores are exact only up to eps, and a guard on the boundary of
+  R(v) (on the line of a wall through v) sees an intruder on that wall only along the
+  boundary: LOS there holds within the eps of :meth:`TrackingContext.sees`. Growing R(v)
+  by 10 eps instead of eps for the cores let greedy intruders on walls break LOS at
+  v_g = v' on both polygons above (e.g. officelike general_40_2, greedy seed 1: LOS
+  fraction 0.03), so the tolerance is load-bearing.
+- Nothing here proves the paper's claim for the discrete steps of the simulator; the
+  v_g = v' losses of bench/track.py analysed so far (the two above) were ours
+  (decisions 1, 6, 7), not counterexamples to the bound.
 
 Algorithm 3 (start) decisions
 -----------------------------
@@ -86,6 +124,7 @@ guarantee for the pairs not through x_g: the simulator measures what that costs.
 
 from __future__ import annotations
 
+import bisect
 import hashlib
 import itertools
 import json
@@ -137,8 +176,15 @@ _START_GRID = 16
 #: Algorithm 3's rules, in the order tried (module docstring).
 START_RULES = ("strict", "relaxed_pairs", "best_slack")
 
+#: Tree vertices a guard may cross (selecting again at each) within one step.
+_MAX_HOPS = 8
+
 #: Intruder positions whose region distances are kept (x(t) of a step is x(t+) of the last).
 _DISTANCE_CACHE = 64
+
+#: Pair sets whose pocket ids (:meth:`TrackingContext.pockets_of`) are remembered; the sets
+#: a step asks for are those of the edges and vertices of the route and single pairs.
+_POCKETS_MEMO = 4096
 
 _STATE_KEYS = frozenset({"version", "fingerprint", "edge", "t", "intruder", "active", "step"})
 
@@ -158,7 +204,11 @@ class PairPath:
         Tree distance from p_i of every vertex of ``vertices``; ``cum[-1]`` = L_ij.
     regions
         ``(pocket ids of R'_ij(p_i), pocket ids of R'_ij(p_j))`` into
-        :attr:`TrackingContext.pockets`.
+        :attr:`TrackingContext.pockets`; one of them may be empty (a one-ended pair,
+        decision 1 of the module docstring).
+    cores
+        ``(a_i, a_j)``: gamma_ij's points within tree distance a_i of p_i (a_j of p_j)
+        lie in R(v(i)) (R(v(j))), so v(i) (v(j)) hides nothing from them (decision 7).
     """
 
     i: int
@@ -166,6 +216,7 @@ class PairPath:
     vertices: tuple[int, ...]
     cum: FloatArray
     regions: tuple[tuple[int, ...], tuple[int, ...]]
+    cores: tuple[float, float] = (0.0, 0.0)
 
     @property
     def length(self) -> float:
@@ -211,6 +262,18 @@ class TrackingContext:
     _pocket_shapes: NDArray[np.object_] = field(repr=False)
     _edge_of: dict[tuple[int, int], int] = field(repr=False)
     _cache: OrderedDict[bytes, FloatArray] = field(default_factory=OrderedDict, repr=False)
+    # Per-step lookups as plain Python values, derived from the fields above in
+    # __post_init__ (performance only: numpy scalar indexing costs ~100 ns a value).
+    _edge_ends: tuple[tuple[int, int], ...] = field(init=False, repr=False)
+    _edge_lengths: tuple[float, ...] = field(init=False, repr=False)
+    _cums: tuple[tuple[float, ...], ...] = field(init=False, repr=False)
+    _pockets_memo: dict[tuple[int, ...], tuple[int, ...]] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._edge_ends = tuple((int(a), int(b)) for a, b in self.route.edges.tolist())
+        self._edge_lengths = tuple(float(x) for x in self.route.edge_lengths.tolist())
+        self._cums = tuple(tuple(float(c) for c in pair.cum.tolist()) for pair in self.pairs)
+        self._pockets_memo = {}
 
     # ------------------------------------------------------------- constructors
     @classmethod
@@ -277,6 +340,7 @@ class TrackingContext:
         pockets: list[Pocket] = []
         pairs: list[PairPath] = []
         cache = _region_cache(env, route)
+        stars: dict[int, Any] = {}
         for i in range(len(reps)):
             for j in range(i + 1, len(reps)):
                 if reps[i].reflex_vertex == reps[j].reflex_vertex:
@@ -284,15 +348,19 @@ class TrackingContext:
                 if index.path_length(reps[i].vertex, reps[j].vertex) <= env.eps:
                     continue  # v'_ij = 0 (SPEC.md section 7)
                 region_i, region_j, path = _pair_regions(env, route, i, j, cache)
-                if not region_i or not region_j:
-                    continue  # an empty region: that vertex cannot break LOS here
+                if not region_i and not region_j:
+                    continue  # neither vertex can break LOS on gamma_ij
                 ids = tuple(
                     tuple(_pocket_id(p, pocket_ids, pockets) for p in region)
                     for region in (region_i, region_j)
                 )
                 steps = np.diff(route.vertices[np.asarray(path)], axis=0)
                 cum = np.concatenate(([0.0], np.cumsum(np.hypot(steps[:, 0], steps[:, 1]))))
-                pairs.append(PairPath(i, j, tuple(path), cum, (ids[0], ids[1])))
+                cores = (
+                    _core_length(env, route, reps[i].reflex_vertex, path, cum, stars),
+                    _core_length(env, route, reps[j].reflex_vertex, path[::-1], cum, stars),
+                )
+                pairs.append(PairPath(i, j, tuple(path), cum, (ids[0], ids[1]), cores))
         edge_of = {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(route.edges.tolist())}
         edge_lists: list[list[int]] = [[] for _ in range(n_edges)]
         vertex_lists: list[list[int]] = [[] for _ in range(n_vertices)]
@@ -407,16 +475,28 @@ class TrackingContext:
         )
 
     def region_distance(self, pair: int, end: int, distances: FloatArray) -> float:
-        """d(x, R'_ij(p_e)) for ``end`` 0 (p_i) or 1 (p_j), from :meth:`pocket_distances`."""
-        return float(min(distances[m] for m in self.pairs[pair].regions[end]))
+        """d(x, R'_ij(p_e)) for ``end`` 0 (p_i) or 1 (p_j), from :meth:`pocket_distances`.
+
+        ``inf`` for an empty region (a one-ended pair): that end never constrains.
+        """
+        ids = self.pairs[pair].regions[end]
+        if len(ids) == 1:  # the common case, without a generator
+            return float(distances[ids[0]])
+        return float(min((distances[m] for m in ids), default=math.inf))
 
     def pockets_of(self, pair_ids: Sequence[int]) -> list[int]:
         """The unique pocket ids of the regions of some pairs."""
-        out: set[int] = set()
-        for q in pair_ids:
-            for region in self.pairs[q].regions:
-                out.update(region)
-        return sorted(out)
+        key = tuple(pair_ids)
+        found = self._pockets_memo.get(key)
+        if found is None:
+            out: set[int] = set()
+            for q in key:
+                for region in self.pairs[q].regions:
+                    out.update(region)
+            found = tuple(sorted(out))
+            if len(self._pockets_memo) < _POCKETS_MEMO:
+                self._pockets_memo[key] = found
+        return list(found)
 
 
 def plan_fingerprint(env: Environment, route: Route, v_prime: float, intruder_speed: float) -> str:
@@ -455,6 +535,40 @@ def _pockets_of_union(union: Any) -> list[Pocket]:
     if pockets is None:
         pockets = (union.u_side, union.w_side)
     return [p for p in pockets if p is not None]
+
+
+def _core_length(
+    env: Environment,
+    route: Route,
+    reflex: int,
+    path: Sequence[int],
+    cum: FloatArray,
+    stars: dict[int, Any],
+) -> float:
+    """Tree distance from path[0] along ``path`` over which the path stays in R(v_reflex).
+
+    Decision 7 of the module docstring: from every point of that piece the reflex vertex
+    casts no shadow (SPEC.md section 4: the closed wedge of R(v)). R(v) is grown by
+    eps, the tolerance of :meth:`Environment.in_wedge` (the planner places p(v) on its
+    boundary, e.g. on a cut). 0 when path[0] itself is not in R(v) (numerical noise).
+    """
+    shape = stars.get(reflex)
+    if shape is None:
+        shape = stars[reflex] = env.star_region_shape(reflex).buffer(env.eps)
+    verts = route.vertices
+    covered = 0.0
+    for k in range(len(path) - 1):
+        pa, pb = verts[path[k]], verts[path[k + 1]]
+        seg = float(np.hypot(*(pb - pa)))
+        pieces = _visible_pieces(shape, pa, pb, 0.0, 1.0)
+        start = [hi for lo, hi in pieces if lo <= 1e-9]
+        if not start:
+            break
+        hi = max(start)
+        covered += hi * seg
+        if hi < 1.0 - 1e-9:
+            break
+    return float(min(covered, cum[-1]))
 
 
 def _pocket_id(pocket: Pocket, ids: dict[bytes, int], pockets: list[Pocket]) -> int:
@@ -604,7 +718,7 @@ def _end_radii(ctx: TrackingContext, x0: FloatArray) -> list[_EndRadii]:
     for q, pair in enumerate(ctx.pairs):
         ends = []
         for end, rep in ((0, pair.i), (1, pair.j)):
-            d = ctx.region_distance(q, end, distances)
+            d = ctx.region_distance(q, end, distances)  # inf for an empty region
             radius = 0.0 if d <= ctx.env.eps else rho * d
             ends.append((ctx.route.representatives[rep].vertex, radius))
         out.append((ends[0], ends[1]))
@@ -634,7 +748,7 @@ def _feasible_start(
                 constraint="visibility",
             )
         return None, 0.0, "strict"
-    if not ctx.pairs:
+    if not ctx.pairs or ctx.v_prime == 0.0:  # decision 5: the guard never moves
         return (*_still_start(ctx, x0), "strict")
     ends = _end_radii(ctx, x0)
     radii = _merge_radii(ends, range(len(ctx.pairs)))
@@ -981,37 +1095,50 @@ def track_step(
     _check_jump(ctx, x_prev, x_new, dt)
     speed = ctx.v_prime if guard_speed is None else float(guard_speed)
     budget = speed * dt
-    candidates = _candidate_pairs(ctx, edge, t)
-    if rule == "paper":
-        chosen = _choose(ctx, candidates, x_prev, x_new, active)
-    elif rule == "urgent":
-        chosen = _choose_urgent(ctx, candidates, x_prev, x_new, edge, t)
-    else:
+    if rule not in ("paper", "urgent"):
         raise InvalidOption(f"rule must be 'paper' or 'urgent', got {rule!r}", field="rule")
-    if chosen is None:
-        guard = ctx.point(edge, t)
-        visible = ctx.sees(guard, x_new)
-        state_out = _make_state(ctx, edge, t, x_new, None, step + 1)
-        return StepResult(_pair_of(guard), visible, _pair_of(guard), True, None, state_out)
-    q, end = chosen
-    pair = ctx.pairs[q]
-    s_guard = _path_coordinate(ctx, q, edge, t)
-    distances = ctx.pocket_distances(x_new, ctx.pockets_of([q]))
-    d_end = ctx.region_distance(q, end, distances)
-    reach = 0.0 if d_end <= ctx.env.eps else ctx.rho * d_end
-    along = min(reach, pair.length)
-    s_target = along if end == 0 else pair.length - along
-    gap = s_target - s_guard
-    move = min(abs(gap), budget) if math.isfinite(budget) else abs(gap)
-    s_new = s_guard + math.copysign(move, gap)
-    reached = abs(s_target - s_new) <= ctx.env.eps
-    if reached:
-        s_new = s_target
-    edge_new, t_new = _path_position(ctx, q, s_new)
-    guard = ctx.point(edge_new, t_new)
-    target = ctx.point(*_path_position(ctx, q, s_target))
+    eps = ctx.env.eps
+    moved = 0.0
+    chosen: tuple[int, int] | None = None
+    target: FloatArray | None = None
+    reached = True
+    # decision 6: a move that would cross a tree vertex stops there and selects again
+    for _ in range(_MAX_HOPS):
+        candidates = _candidate_pairs(ctx, edge, t)
+        if rule == "paper":
+            pick = _choose(ctx, candidates, x_prev, x_new, active if chosen is None else chosen)
+        else:
+            pick = _choose_urgent(ctx, candidates, x_prev, x_new, edge, t)
+        if pick is None:
+            break
+        chosen = pick
+        q, end = chosen
+        pair = ctx.pairs[q]
+        s_guard = _path_coordinate(ctx, q, edge, t)
+        distances = ctx.pocket_distances(x_new, ctx.pockets_of([q]))
+        s_target = _target_coordinate(ctx, q, end, ctx.region_distance(q, end, distances))
+        target = ctx.point(*_path_position(ctx, q, s_target))
+        gap = s_target - s_guard
+        left = budget - moved
+        move = min(abs(gap), left) if math.isfinite(left) else abs(gap)
+        s_new = s_guard + math.copysign(move, gap)
+        crossing = _first_vertex_between(pair.cum, s_guard, s_new, eps)
+        if crossing is not None:
+            move = abs(crossing - s_guard)
+            s_new = crossing
+        reached = crossing is None and abs(s_target - s_new) <= eps
+        if reached:
+            s_new = s_target
+        moved += move
+        edge, t = _path_position(ctx, q, s_new)
+        if crossing is None or move <= eps:
+            break
+    guard = ctx.point(edge, t)
     visible = ctx.sees(guard, x_new)
-    state_out = _make_state(ctx, edge_new, t_new, x_new, (q, end), step + 1)
+    state_out = _make_state(ctx, edge, t, x_new, chosen, step + 1)
+    if chosen is None or target is None:
+        return StepResult(_pair_of(guard), visible, _pair_of(guard), True, None, state_out)
+    pair = ctx.pairs[chosen[0]]
     return StepResult(
         guard=_pair_of(guard),
         visible=visible,
@@ -1019,16 +1146,43 @@ def track_step(
         reached=reached,
         active_pair=(pair.i, pair.j),
         state=state_out,
-        moved=move,
+        moved=moved,
     )
+
+
+def _target_coordinate(ctx: TrackingContext, q: int, end: int, d_end: float) -> float:
+    """Algorithm 4's target on pair path q for end ``end`` (decisions 4 and 7).
+
+    At tree distance rho d_e beyond the end's core (a_e from p_e), clamped to the far
+    end's core: s in [min(a_i, L - a_j), max(L - a_j, a_i)].
+    """
+    pair = ctx.pairs[q]
+    length = pair.length
+    a_i, a_j = pair.cores
+    reach = 0.0 if d_end <= ctx.env.eps else ctx.rho * d_end
+    if end == 0:
+        return float(min(a_i + reach, max(length - a_j, a_i), length))
+    return float(max(length - a_j - reach, min(a_i, length - a_j), 0.0))
+
+
+def _first_vertex_between(cum: FloatArray, s_from: float, s_to: float, eps: float) -> float | None:
+    """The first interior path vertex strictly passed when moving from s_from to s_to."""
+    if abs(s_to - s_from) <= eps:
+        return None
+    inner = cum[1:-1]
+    if s_to > s_from:
+        hit = inner[(inner > s_from + eps) & (inner < s_to - eps)]
+        return float(hit.min()) if hit.size else None
+    hit = inner[(inner < s_from - eps) & (inner > s_to + eps)]
+    return float(hit.max()) if hit.size else None
 
 
 def _candidate_pairs(ctx: TrackingContext, edge: int | None, t: float) -> tuple[int, ...]:
     """Pair paths through the guard's position (decision 1 of the module docstring)."""
     if edge is None:
         return ctx.vertex_pairs[0] if ctx.vertex_pairs else ()
-    a, b = (int(v) for v in ctx.route.edges[edge])
-    length = float(ctx.route.edge_lengths[edge])
+    a, b = ctx._edge_ends[edge]
+    length = ctx._edge_lengths[edge]
     if t * length <= ctx.env.eps:
         return ctx.vertex_pairs[a]
     if (1.0 - t) * length <= ctx.env.eps:
@@ -1094,47 +1248,49 @@ def _choose_urgent(
         s_guard = _path_coordinate(ctx, q, edge, t)
         for end in (0, 1):
             after = ctx.region_distance(q, end, d_new)
+            if math.isinf(after):
+                continue  # the empty end of a one-ended pair
             before = ctx.region_distance(q, end, d_prev)
             reach = 0.0 if after <= eps else rho * after
-            gap = s_guard if end == 0 else pair.length - s_guard
-            key = (reach - gap, after - before, q, end)
+            a_i, a_j = pair.cores
+            gap = s_guard - a_i if end == 0 else pair.length - a_j - s_guard
+            key = (reach - max(gap, 0.0), after - before, q, end)
             if best is None or key < best:
                 best = key
-    assert best is not None
-    return best[2], best[3]
+    return None if best is None else (best[2], best[3])
 
 
 def _path_coordinate(ctx: TrackingContext, q: int, edge: int | None, t: float) -> float:
     """Tree distance from p_i of the guard, on pair path q (which passes through it)."""
-    pair = ctx.pairs[q]
+    cum = ctx._cums[q]  # pair q's cum as Python floats (same values)
     position = ctx.path_index[q]
     if edge is None:
         return 0.0
-    a, b = (int(v) for v in ctx.route.edges[edge])
-    length = float(ctx.route.edge_lengths[edge])
+    a, b = ctx._edge_ends[edge]
+    length = ctx._edge_lengths[edge]
     ka, kb = position.get(a), position.get(b)
     if ka is not None and kb is not None:
-        return float(pair.cum[ka] + (t if kb > ka else -t) * length)
+        return float(cum[ka] + (t if kb > ka else -t) * length)
     # the guard is at a vertex of the path on an edge off it (a branching vertex)
     if ka is not None:
-        return float(pair.cum[ka])
+        return cum[ka]
     if kb is not None:
-        return float(pair.cum[kb])
+        return cum[kb]
     raise InvalidState(f"pair path {q} does not pass through edge {edge}")  # not reachable
 
 
 def _path_position(ctx: TrackingContext, q: int, s: float) -> tuple[int, float]:
     """(edge, t) of the point at tree distance s from p_i along pair path q."""
     pair = ctx.pairs[q]
-    cum = pair.cum
-    s = min(max(s, 0.0), float(cum[-1]))
-    k = int(np.searchsorted(cum, s, side="right") - 1)
+    cum = ctx._cums[q]  # pair.cum as Python floats: bisect_right = searchsorted(side="right")
+    s = min(max(s, 0.0), cum[-1])
+    k = bisect.bisect_right(cum, s) - 1
     k = min(max(k, 0), len(pair.vertices) - 2)
     a, b = pair.vertices[k], pair.vertices[k + 1]
-    seg = float(cum[k + 1] - cum[k])
-    frac = 0.0 if seg <= 0.0 else min(max((s - float(cum[k])) / seg, 0.0), 1.0)
+    seg = cum[k + 1] - cum[k]
+    frac = 0.0 if seg <= 0.0 else min(max((s - cum[k]) / seg, 0.0), 1.0)
     edge = _edge_index(ctx, a, b)
-    ea = int(ctx.route.edges[edge][0])
+    ea = ctx._edge_ends[edge][0]
     return edge, (frac if ea == a else 1.0 - frac)
 
 

@@ -6,9 +6,11 @@ import itertools
 import json
 import math
 from collections.abc import Iterable
+from pathlib import Path
 
 import numpy as np
 import pytest
+import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -82,7 +84,10 @@ def test_l_shape_start_is_nearest_route_point_and_guard_never_moves() -> None:
 
 @pytest.mark.parametrize("rule", ["paper", "urgent"])
 def test_reached_target_is_at_rho_d_from_the_representative(comb: tuple, rule: str) -> None:
-    """Algorithm 4's placement: d_tree(x_g, p_e) = min(rho d(x_I, R'_ij(p_e)), L_ij)."""
+    """Algorithm 4's placement: d_tree(x_g, p_e) = a_e + rho d(x_I, R'_ij(p_e)), clamped.
+
+    a_e is the core of end e (decision 7); the clamp is the far end's core (decision 4).
+    """
     p, ctx = comb
     rng = np.random.default_rng(5)
     x = random_point(ctx.env, rng)
@@ -105,7 +110,8 @@ def test_reached_target_is_at_rho_d_from_the_representative(comb: tuple, rule: s
             q, end = r.state["active"]
             pair = ctx.pairs[q]
             d = ctx.region_distance(q, end, ctx.pocket_distances(x))
-            expected = min(ctx.rho * d, pair.length)
+            a_e, a_f = pair.cores if end == 0 else pair.cores[::-1]
+            expected = min(a_e + ctx.rho * d, max(pair.length - a_f, a_e))
             p_e = p.route.vertices[pair.vertices[0 if end == 0 else -1]]
             along = _tree_distance_on_path(ctx, q, np.asarray(r.guard), end)
             assert along == pytest.approx(expected, abs=1e-7)
@@ -131,7 +137,11 @@ def _tree_distance_on_path(ctx: TrackingContext, q: int, point: np.ndarray, end:
 
 
 def test_intruder_inside_region_pulls_guard_to_representative(comb: tuple) -> None:
-    """Urgent rule: an intruder standing in R'_ij(p_i) brings the guard to p_i."""
+    """Urgent rule: an intruder standing in R'_ij(p_i) brings the guard into p_i's core.
+
+    The core (decision 7) is the piece of gamma_ij at p_i inside R(v(i)): p_i itself or
+    a point of R(v(i)) next to it, from which v(i) hides nothing.
+    """
     p, ctx = comb
     pair = ctx.pairs[0]
     p_i = p.route.vertices[pair.vertices[0]]
@@ -142,8 +152,10 @@ def test_intruder_inside_region_pulls_guard_to_representative(comb: tuple) -> No
     r = start_tracking(ctx, inside)
     for _ in range(400):
         r = track_step(ctx, r.state, inside, dt=0.05, rule="urgent")
-    reps = {tuple(ctx.route.vertices[rep.vertex]) for rep in ctx.route.representatives}
-    assert tuple(np.round(r.guard, 9)) in {tuple(np.round(v, 9)) for v in reps}
+    k = ctx.route.representatives[pair.i].reflex_vertex
+    star = ctx.env.star_region_shape(k).buffer(ctx.env.eps)
+    assert star.covers(shapely.Point(r.guard))
+    assert _tree_distance_on_path(ctx, 0, np.asarray(r.guard), 0) <= pair.cores[0] + 1e-9
     assert r.reached and r.visible
     assert np.all(np.isfinite(p_i))
 
@@ -476,7 +488,9 @@ def test_still_guard_starts_where_it_sees_all_of_the_polygon() -> None:
     from proute.simulate import simulate
 
     ctx = TrackingContext.from_plan(plan(_KITE, seed=1))
-    assert ctx.v_prime == 0.0 and not ctx.pairs  # the guard never moves
+    # the guard never moves: v' = 0, every pair is one-ended (decision 1)
+    assert ctx.v_prime == 0.0
+    assert all(not (pair.regions[0] and pair.regions[1]) for pair in ctx.pairs)
     area = shapely.Polygon(_KITE).area
     rng = np.random.default_rng(0)
     for _ in range(12):
@@ -486,3 +500,86 @@ def test_still_guard_starts_where_it_sees_all_of_the_polygon() -> None:
     # the intruder that escaped the nearest-point start (step 641 of this run)
     r = simulate(ctx, "greedy_escape", dt=0.05, steps=700, seed=1)
     assert r.los_fraction == 1.0 and r.first_loss is None
+
+
+# ------------------------------------------------ regressions: LOS lost at v_g = v'
+_LOSSES = Path(__file__).parent / "data" / "tracking_losses.json"
+
+
+@pytest.fixture(scope="module")
+def loss_plans() -> dict:
+    plans = json.loads(_LOSSES.read_text())["plans"]
+    return {name: TrackingContext.from_document(doc) for name, doc in plans.items()}
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        # guard on the leaf edge below reflex vertex (9, 19), between p(v(9, 21)) and
+        # p(v(9, 19)): it walked toward p(v(9, 21)) and lost the corridor behind (9, 19)
+        "officelike_scot/general_40_2",
+        # guard crossed the tree vertex p(v(12, 12)) in one step, onto an edge whose pairs
+        # were not among the step's candidates, and lost an intruder on the wall y = 12
+        "sbgdb_ortho/srpg_iso_aligned0000041",
+    ],
+)
+def test_guard_keeps_los_at_v_prime_on_past_losses(loss_plans: dict, name: str) -> None:
+    from proute.simulate import simulate
+
+    ctx = loss_plans[name]
+    r = simulate(ctx, "random_waypoints", guard_speed=ctx.v_prime, dt=0.05, steps=1000, seed=1)
+    assert r.first_loss is None, r.first_loss
+    assert r.off_route == 0 and r.speed_cap_violations == 0
+
+
+def test_core_of_a_representative_on_a_wall_reaches_the_next_vertex(loss_plans: dict) -> None:
+    """Decision 7: the leaf edge (9, 18.74)-(9, 19) lies in R(v) of v = (9, 21)."""
+    ctx = loss_plans["officelike_scot/general_40_2"]
+    reps = ctx.route.representatives
+    leaf, corner = 0, 11  # route vertices: p(v(9, 21)) and p(v(9, 19))
+    assert ctx.env.vertices[reps[10].reflex_vertex].tolist() == [9.0, 21.0]
+    assert reps[10].vertex == leaf and reps[11].vertex == corner
+    edge = float(ctx.tree_distance[leaf, corner])
+    for q, pair in enumerate(ctx.pairs):
+        if pair.vertices[0] == leaf and len(pair.vertices) > 2 and pair.vertices[1] == corner:
+            assert pair.cores[0] == pytest.approx(edge, abs=1e-5), q
+        if pair.vertices[-1] == leaf and pair.vertices[-2] == corner and len(pair.vertices) > 2:
+            assert pair.cores[1] == pytest.approx(edge, abs=1e-5), q
+    # the pair of the two (one empty region) is kept, for p(v(9, 19))'s end only
+    (q,) = [q for q, p in enumerate(ctx.pairs) if {p.i, p.j} == {10, 11}]
+    pair = ctx.pairs[q]
+    ends = [bool(pair.regions[0]), bool(pair.regions[1])]
+    assert ends == ([False, True] if pair.i == 10 else [True, False])
+    d = ctx.pocket_distances([9.5, 20.0])  # in the corridor behind (9, 19)
+    assert math.isinf(ctx.region_distance(q, ends.index(False), d))
+    assert ctx.region_distance(q, ends.index(True), d) == 0.0
+
+
+def test_move_stops_at_a_crossed_tree_vertex_and_selects_again(loss_plans: dict) -> None:
+    """Decision 6: the intruder on the wall y = 12 keeps the guard at p(v(12, 12))."""
+    ctx = loss_plans["sbgdb_ortho/srpg_iso_aligned0000041"]
+    corner = 0  # route vertex (12.80, 12) = p(v(12, 12))
+    assert ctx.route.vertices[corner][1] == 12.0
+    # the guard just before it on edge (0, 13), the intruder walking along y = 12
+    (e,) = [k for k, (a, b) in enumerate(ctx.route.edges.tolist()) if {a, b} == {0, 13}]
+    a = int(ctx.route.edges[e][0])
+    length = float(ctx.route.edge_lengths[e])
+    t = 0.0004 * 3.8446 / length
+    t = t if a == corner else 1.0 - t
+    state = start_tracking(ctx, [11.5961, 12.0]).state
+    state = {**state, "edge": e, "t": t}
+    r = track_step(ctx, state, [11.6461, 12.0], dt=0.05, rule="urgent")
+    # at the corner, up to its core (R(v) grown by eps: 1e-7 along this edge)
+    assert r.guard == pytest.approx(tuple(ctx.route.vertices[corner]), abs=1e-6)
+    assert r.visible
+
+
+def test_first_vertex_between() -> None:
+    from proute.tracking import _first_vertex_between
+
+    cum = np.array([0.0, 1.0, 2.0, 3.0])
+    assert _first_vertex_between(cum, 0.5, 2.5, 1e-9) == 1.0
+    assert _first_vertex_between(cum, 2.5, 0.5, 1e-9) == 2.0
+    assert _first_vertex_between(cum, 1.0, 1.9, 1e-9) is None  # starts at a vertex
+    assert _first_vertex_between(cum, 0.2, 1.0, 1e-9) is None  # ends at one
+    assert _first_vertex_between(cum, 0.2, 0.2, 1e-9) is None
