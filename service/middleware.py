@@ -1,8 +1,10 @@
 """Pure ASGI middleware that refuses request bodies over the configured limit (413).
 
 uvicorn sets no body limit. A declared ``Content-Length`` over the limit is refused before
-anything is read; a body without one (chunked) is counted while it streams and refused as
-soon as it passes the limit. The app's own response to a cut-off body is discarded.
+anything is read, and one within it is passed through untouched (the HTTP server frames
+the body by it, so no more bytes can arrive); a body without one (chunked) is counted
+while it streams and refused as soon as it passes the limit. The app's own response to a
+cut-off body is discarded.
 """
 
 from __future__ import annotations
@@ -63,6 +65,8 @@ class BodyLimitMiddleware:
             await self.app(scope, receive, send)
             return
         limit = self.limit()
+        declared: int | None = None
+        chunked = False
         for name, value in scope.get("headers", ()):
             if name == b"content-length":
                 try:
@@ -72,7 +76,13 @@ class BodyLimitMiddleware:
                 if declared > limit:
                     await self._reject(send, limit, declared)
                     return
-                break
+            elif name == b"transfer-encoding":
+                chunked = True
+        if declared is not None and declared >= 0 and not chunked:
+            # The server frames the body by its Content-Length: no more than the declared
+            # (and accepted) bytes can arrive, so nothing needs counting (the hot path).
+            await self.app(scope, receive, send)
+            return
 
         received = 0
         exceeded = False

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import base64
 import binascii
-import hashlib
 import hmac
 import json
 from typing import Any
@@ -26,16 +25,18 @@ from proute.errors import InvalidState
 __all__ = ["STATE_VERSION", "StateSigner"]
 
 STATE_VERSION = 1
+#: The canonical JSON of a signed payload (one encoder, not one per ``json.dumps`` call).
+_CANONICAL = json.JSONEncoder(sort_keys=True, separators=(",", ":"))
 #: Largest token accepted (the body limit bounds it too; this keeps decoding cheap).
 MAX_TOKEN_CHARS = 4 * 1024 * 1024
 
 
-def _b64(data: bytes) -> str:
-    return base64.urlsafe_b64encode(data).rstrip(b"=").decode("ascii")
+def _b64(data: bytes) -> bytes:
+    return base64.urlsafe_b64encode(data).rstrip(b"=")
 
 
-def _unb64(text: str) -> bytes:
-    return base64.urlsafe_b64decode(text + "=" * (-len(text) % 4))
+def _unb64(data: bytes) -> bytes:
+    return base64.urlsafe_b64decode(data + b"=" * (-len(data) % 4))
 
 
 class StateSigner:
@@ -52,16 +53,15 @@ class StateSigner:
             raise ValueError("the state-signing key must have at least 16 bytes")
         self._key = key
 
-    def _mac(self, payload: str) -> str:
-        return _b64(hmac.new(self._key, payload.encode("ascii"), hashlib.sha256).digest())
+    def _mac(self, payload: bytes) -> bytes:
+        """The base64url (unpadded) HMAC-SHA256 of ``payload`` (one-shot ``hmac.digest``)."""
+        return _b64(hmac.digest(self._key, payload, "sha256"))
 
     def sign(self, plan_id: str, state: dict[str, Any]) -> dict[str, Any]:
         """The envelope the client receives as ``state``."""
-        canonical = json.dumps(
-            {"plan_id": plan_id, "state": state}, sort_keys=True, separators=(",", ":")
-        )
+        canonical = _CANONICAL.encode({"plan_id": plan_id, "state": state})
         payload = _b64(canonical.encode())
-        return {"v": STATE_VERSION, "token": f"{payload}.{self._mac(payload)}"}
+        return {"v": STATE_VERSION, "token": (payload + b"." + self._mac(payload)).decode("ascii")}
 
     def verify(self, plan_id: str, envelope: dict[str, Any]) -> dict[str, Any]:
         """The library state inside a client's envelope.
@@ -78,9 +78,10 @@ class StateSigner:
                 'state must be the "state" object of a previous /track response, unchanged',
                 field="state",
             )
-        if len(token) > MAX_TOKEN_CHARS or token.count(".") != 1:
+        if len(token) > MAX_TOKEN_CHARS or token.count(".") != 1 or not token.isascii():
+            # (a non-ASCII token cannot be ours, and would not encode to ASCII below)
             raise InvalidState("state token is malformed", field="state")
-        payload, signature = token.split(".")
+        payload, signature = token.encode("ascii").split(b".")
         if not hmac.compare_digest(signature, self._mac(payload)):
             raise InvalidState(
                 "state signature does not match: the state was altered or issued by "

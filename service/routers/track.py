@@ -12,13 +12,30 @@ built from the plan's ``speeds.game.resolution`` and cached per (plan, guard_spe
 state issued for other parameters (guard_speed, dt) or another strategy is refused with
 422 ``invalid_state``, a start whose intruder cell has no safe guard sample with 409
 ``no_feasible_start``.
+
+Hot path (issue 6: /track >= 2000 requests/s on one worker). The route is declared as a
+normal FastAPI route (so ``/openapi.json`` documents ``TrackRequest`` and
+``TrackResponse`` as before), but its handler (:class:`_LeanTrackRoute`) first tries a
+lean path: a request with ``Content-Type: application/json`` whose raw body validates
+with ``TrackRequest.model_validate_json`` is answered without FastAPI's dependency
+resolution, JSON decoding, response-model validation and ``jsonable_encoder``: the
+result dict is serialised once by ``pydantic_core.to_json`` (the serialiser FastAPI uses
+for the response model, NaN and infinities as ``null``), in the response model's field
+order. Anything else -- another content type, a body that does not validate, an empty
+body -- goes to FastAPI's own handler of the same route with the already-read body, so
+every validation error body is the one FastAPI produced before. Library errors raised
+on the lean path propagate to the same exception handlers (:mod:`service.errors`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Coroutine
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends
+from fastapi import APIRouter, Depends, Request, Response
+from fastapi.routing import APIRoute
+from pydantic import ValidationError
+from pydantic_core import to_json
 
 from proute.errors import InvalidOption, InvalidState, NoFeasibleStart, OutsidePolygon
 from service.contexts import ContextCache, game_policy
@@ -30,25 +47,82 @@ from service.state import StateSigner
 
 __all__ = ["router"]
 
-router = APIRouter(tags=["track"])
-
 _ERRORS: dict[int | str, dict[str, Any]] = {
     code: {"model": ErrorResponse} for code in (404, 409, 413, 422, 501)
 }
 
+_TRACKING: Any = None
 
-_TRACKING_FOUND = False
 
+def _tracking_module() -> Any:
+    """``proute.tracking``, or None when it has not landed in this build.
 
-def _tracking_available() -> bool:
-    # Only a positive answer is remembered (the module cannot disappear once imported);
-    # the import machinery is not consulted again on the hot path.
-    global _TRACKING_FOUND
-    if not _TRACKING_FOUND:
+    Only a positive answer is remembered (the module cannot disappear once imported);
+    the import machinery is not consulted again on the hot path.
+    """
+    global _TRACKING
+    if _TRACKING is None:
         from service.planning import _optional_module
 
-        _TRACKING_FOUND = _optional_module("proute.tracking") is not None
-    return _TRACKING_FOUND
+        _TRACKING = _optional_module("proute.tracking")
+    return _TRACKING
+
+
+async def _track(body: TrackRequest, cache: ContextCache, signer: StateSigner) -> dict[str, Any]:
+    """The response body of one /track request (both paths of the route).
+
+    Key order: TrackResponse's fields, then the extras (``start_rule``, game fields).
+    """
+    entry = await cache.get(body.plan_id, with_context=False)  # 404 first
+    if body.strategy == "game":
+        return await _track_game(body, entry.document, cache, signer)
+    library_state = None if body.state is None else signer.verify(body.plan_id, body.state)
+    tracking = _tracking_module()
+    if tracking is None:
+        raise NotImplementedYet("tracking (proute.tracking) has not landed in this build yet")
+    if entry.context is None:
+        entry = await cache.get(body.plan_id, with_context=True)
+    if library_state is None:
+        step = tracking.start_tracking(entry.context, body.intruder, guard_speed=body.guard_speed)
+    else:
+        step = tracking.track_step(
+            entry.context, library_state, body.intruder, dt=body.dt, guard_speed=body.guard_speed
+        )
+    # No `finite` pass: guard and target are points of the route (convex combinations of
+    # finite vertices), t is checked in [0, 1] and the intruder finite by the library;
+    # the serialiser writes any non-finite float as null regardless.
+    out = step.to_dict()
+    out["state"] = signer.sign(body.plan_id, out["state"])
+    return out
+
+
+class _LeanTrackRoute(APIRoute):
+    """The /track route: the lean path of the module docstring, else FastAPI's handler."""
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        framework = super().get_route_handler()
+
+        async def handler(request: Request) -> Response:
+            content_type = None
+            for name, value in request.scope["headers"]:
+                if name == b"content-type":
+                    content_type = value
+                    break
+            if content_type != b"application/json":
+                return await framework(request)
+            raw = await request.body()  # cached on the request for the fallback
+            try:
+                body = TrackRequest.model_validate_json(raw)
+            except ValidationError:
+                return await framework(request)  # FastAPI's own 422 body
+            state = request.app.state
+            out = await _track(body, state.cache, state.signer)
+            return Response(to_json(out, inf_nan_mode="null"), media_type="application/json")
+
+        return handler
+
+
+router = APIRouter(tags=["track"], route_class=_LeanTrackRoute)
 
 
 @router.post("/track", response_model=TrackResponse, responses=_ERRORS, summary="One tracking step")
@@ -58,25 +132,7 @@ async def track(
     signer: Annotated[StateSigner, Depends(get_signer)],
 ) -> dict[str, Any]:
     """Start tracking (``state: null``) or advance the guard by one step of ``dt``."""
-    entry = await cache.get(body.plan_id, with_context=False)  # 404 first
-    if body.strategy == "game":
-        return await _track_game(body, entry.document, cache, signer)
-    library_state = None if body.state is None else signer.verify(body.plan_id, body.state)
-    if not _tracking_available():
-        raise NotImplementedYet("tracking (proute.tracking) has not landed in this build yet")
-    entry = await cache.get(body.plan_id, with_context=True)
-
-    from proute import tracking
-
-    if library_state is None:
-        step = tracking.start_tracking(entry.context, body.intruder, guard_speed=body.guard_speed)
-    else:
-        step = tracking.track_step(
-            entry.context, library_state, body.intruder, dt=body.dt, guard_speed=body.guard_speed
-        )
-    out = finite(step.to_dict())
-    out["state"] = signer.sign(body.plan_id, out["state"])
-    return out
+    return await _track(body, cache, signer)
 
 
 def _game_speed(body: TrackRequest, document: dict[str, Any]) -> float:
@@ -133,10 +189,10 @@ async def _track_game(
         "target": [float(target[0]), float(target[1])],
         "reached": bool(float(state["travelled"]) >= total - 1e-12),
         "active_pair": None,
+        "state": signer.sign(body.plan_id, state),
         "strategy": "game",
         "guard_speed": speed,
         "guaranteed": policy.guaranteed,
         "decision": None if move is None else move.reason,
-        "state": signer.sign(body.plan_id, state),
     }
     return finite(out)
