@@ -6,7 +6,8 @@ v' after simplify, after refine, their ratio, outer iterations, refine seconds; 
 ratio per size class; and a second baseline in the same run, the best v' among 10 RRT
 seeds of the unrefined pipeline against the one refined plan (seed 0).
 
-Run: ``.venv/bin/python bench/refine.py [--max-n 300] [--all]``. The default stops at
+Run: ``.venv/bin/python bench/refine.py [--max-n 300] [--min-n 101] [--all]
+[--json rows.json] [--baseline earlier.json]``. The default stops at
 100 vertices: up to 100 the run takes about 9 minutes on two cores (most of it the
 10-seed baseline and refinements that hit their 30 s limit); 300 takes much longer.
 """
@@ -51,7 +52,7 @@ def _select(max_n: int, everything: bool) -> list[dict[str, Any]]:
     return out
 
 
-def _run(entry: dict[str, Any]) -> dict[str, Any]:
+def _run(entry: dict[str, Any], baseline: dict[str, float] | None = None) -> dict[str, Any]:
     vertices = _load(entry)
     row: dict[str, Any] = {"name": entry["name"], "set": entry["set"], "n": entry["n"]}
     try:
@@ -69,6 +70,9 @@ def _run(entry: dict[str, Any]) -> dict[str, Any]:
         outer=report["outer_iterations"],
         accepted=report["accepted_steps"],
     )
+    if baseline is not None and entry["name"] in baseline:
+        row["best_of_10"] = baseline[entry["name"]]
+        return row
     best = math.inf
     for seed in BASELINE_SEEDS:
         try:
@@ -88,14 +92,29 @@ def main() -> None:
     parser.add_argument("--max-n", type=int, default=100)
     parser.add_argument("--all", action="store_true", help="every polygon, not one per class")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--min-n", type=int, default=0)
+    parser.add_argument("--json", type=Path, help="also write the rows to this file")
+    parser.add_argument(
+        "--baseline",
+        type=Path,
+        help="reuse best_of_10 from a --json file of an earlier run (the unrefined "
+        "pipeline does not depend on optim), computing it only for polygons not in it",
+    )
     args = parser.parse_args()
     if not (POLYGONS / "manifest.json").is_file():
         print(f"no shared polygons at {POLYGONS}")
         return
-    entries = _select(args.max_n, args.all)
+    entries = [e for e in _select(args.max_n, args.all) if e["n"] >= args.min_n]
+    baseline = None
+    if args.baseline:
+        baseline = {
+            r["name"]: r["best_of_10"]
+            for r in json.loads(args.baseline.read_text())
+            if "best_of_10" in r
+        }
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        rows = list(pool.map(_run, entries))
+        rows = list(pool.map(_run, entries, [baseline] * len(entries)))
     rows.sort(key=lambda r: (r["n"], r["set"]))
     header = (
         f"{'polygon':34s} {'n':>4s} {'simplified':>10s} {'refined':>8s} {'ratio':>6s} "
@@ -117,6 +136,8 @@ def main() -> None:
             f"{r['accepted']:4d} {r['refine_s']:6.2f} {_fmt(r['best_of_10']):>8s} "
             f"{'yes' if r['beats'] else 'no':>5s}"
         )
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1))
     ok = [r for r in rows if "error" not in r]
     print()
     print(f"{'size class':12s} {'polygons':>8s} {'median ratio':>12s} {'median secs':>11s}")

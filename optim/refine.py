@@ -31,6 +31,18 @@ what separates R'_ij(p_i) from R'_ij(p_j)), while the finite pairs stay bounded 
 A step is accepted when it lowers the pair (number of unbounded pairs, largest finite
 v'_ij) lexicographically. What remains unbounded is reported.
 
+Two additions measured on the shared polygons (bench/refine.py): a second trust-region
+run from the first one's result with the radius reset (``RefineOptions.restart``; the
+first run often stops on one small-gain step), and a final collapse of edges shorter
+than ``collapse_length`` (pair paths that converge towards length 0 reach v'_ij = 0
+exactly). Differentiating D_ij through the vertex that defines its extreme chord
+(SPEC.md section 9; central differences of the exact D_ij, first-order model in the
+epigraph rows) was measured and not kept: on the 37 shared polygons up to 60 vertices
+the second phase with it gave the same v' as the plain restart (within 2e-7 relative).
+On the worst pairs inspected, D_ij was the distance between the two reflex vertices
+themselves (D_ij <= d(v_i, v_j) always, since both pockets hold their vertex), so the
+chord's rotation does not change it and only L_ij can be lowered.
+
 Acceptance is by the exact v', so the returned route never has a larger v' than the
 input, never leaves P, keeps the topology, keeps every coverage point on its cut and
 every representative in R(v).
@@ -42,7 +54,7 @@ import itertools
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import casadi as ca
@@ -81,6 +93,14 @@ class RefineOptions:
         so that ipopt's tiny constraint violations never put an edge outside P.
     unbounded_weight
         Weight of the mean path length of unbounded pairs in the objective.
+    restart
+        After the first trust-region run stops, run a second one from its result with
+        the trust radius reset to ``initial_radius`` (measured on the shared polygons:
+        the first run often stops on one small-gain step, see bench/refine.py).
+    collapse_length
+        Final polish: tree edges shorter than this are collapsed to a point where the
+        vertices' roles allow it (see :func:`_collapse_short_edges`); kept only if the
+        exact v' decreases.
     ipopt
         Extra ipopt options (e.g. ``{"max_iter": 1}``), merged over the defaults.
     """
@@ -93,6 +113,8 @@ class RefineOptions:
     smoothing: float = 1e-4
     margin: float = 1e-7
     unbounded_weight: float = 1.0
+    restart: bool = True
+    collapse_length: float = 1e-4
     ipopt: Mapping[str, Any] | None = None
 
 
@@ -617,12 +639,10 @@ def refine(
     builder = CorridorBuilder(env)
     t_geometry += time.perf_counter() - t0
 
-    delta = opts.initial_radius
     history: list[float] = []
     solves: list[dict[str, Any]] = []
     accepted = 0
     stop = "iteration limit"
-    inner: _Inner | None = None
     movable = any(i not in base_fixed for i in range(route.n_vertices))
     if not current.speeds.pairs or (current.finite_max == 0.0 and current.n_unbounded == 0):
         stop = "nothing to refine (no pair with 0 < v'_ij)"
@@ -631,85 +651,136 @@ def refine(
         stop = "nothing to refine (no movable vertex)"
         max_iterations = 0
 
-    for iteration in range(max_iterations):
-        if time.perf_counter() - t_start > time_limit_s:
-            stop = "time limit"
-            break
-        if delta < opts.min_radius:
-            stop = "trust radius below minimum"
-            break
-        history.append(delta * frame.scale)
-        if inner is None:
+    # Phase 1 (options.restart) restarts the trust region from phase 0's result; both
+    # accept only exact decreases of v'.
+    phases = [0, 1] if opts.restart else [0]
+    phase_reports: list[dict[str, Any]] = []
+    iteration = 0
+    for phase in phases:
+        delta = opts.initial_radius
+        inner: _Inner | None = None
+        phase_start = current
+        phase_accepted = 0
+        phase_stop = "iteration limit"
+        budget = max_iterations if phase == 0 else max(max_iterations - iteration, 0)
+        if phase > 0 and budget == 0:
+            phase_stop = "iteration limit"
+        for _ in range(budget):
+            if time.perf_counter() - t_start > time_limit_s:
+                phase_stop = "time limit"
+                break
+            if delta < opts.min_radius:
+                phase_stop = "trust radius below minimum"
+                break
+            history.append(delta * frame.scale)
+            if inner is None:
+                t0 = time.perf_counter()
+                delta_user = delta * frame.scale
+                corridors = builder.corridors(route.segments(), delta_user)
+                star_rows, star_frozen = _star_rows(env, route, frame, star, builder, delta_user)
+                fixed = set(base_fixed) | star_frozen
+                for corridor, (a, b) in zip(corridors, route.edges.tolist(), strict=True):
+                    if corridor.frozen:
+                        fixed |= {a, b}
+                layout = _layout(env, route, frame, slide_cut, fixed)
+                rows = _corridor_rows(corridors, route, frame) + star_rows
+                affine, _ = _affine_rows(layout, rows)
+                z_init = _initial_z(layout, route, frame)
+                pinned = _pinned(layout, affine, z_init, delta, opts.margin)
+                if pinned:
+                    layout = _layout(env, route, frame, slide_cut, fixed | pinned)
+                v_ref = current.finite_max if current.finite_max > 0 else 1.0
+                pair_paths, unbounded_paths = _pair_data(route, current.speeds, frame, v_i, v_ref)
+                z_k = _initial_z(layout, route, frame)
+                t_geometry += time.perf_counter() - t0
+                t0 = time.perf_counter()
+                # bound each inner solve by the time left (the loop checks the limit only
+                # between outer iterations; a long ipopt solve overshot it 2.7x at 100 vertices)
+                left = max(time_limit_s - (time.perf_counter() - t_start), 0.5)
+                solve_opts = replace(opts, ipopt={"max_wall_time": left, **dict(opts.ipopt or {})})
+                solver, affine, tau0 = _build_inner(
+                    layout, z_k, route, frame, rows, pair_paths, unbounded_paths, solve_opts
+                )
+                t_solver += time.perf_counter() - t0
+                inner = _Inner(solver, layout, z_k, affine, len(pair_paths), tau0, len(pinned))
             t0 = time.perf_counter()
-            delta_user = delta * frame.scale
-            corridors = builder.corridors(route.segments(), delta_user)
-            star_rows, star_frozen = _star_rows(env, route, frame, star, builder, delta_user)
-            fixed = set(base_fixed) | star_frozen
-            for corridor, (a, b) in zip(corridors, route.edges.tolist(), strict=True):
-                if corridor.frozen:
-                    fixed |= {a, b}
-            layout = _layout(env, route, frame, slide_cut, fixed)
-            rows = _corridor_rows(corridors, route, frame) + star_rows
-            affine, _ = _affine_rows(layout, rows)
-            pinned = _pinned(layout, affine, _initial_z(layout, route, frame), delta, opts.margin)
-            if pinned:
-                layout = _layout(env, route, frame, slide_cut, fixed | pinned)
-            v_ref = current.finite_max if current.finite_max > 0 else 1.0
-            pair_paths, unbounded_paths = _pair_data(route, current.speeds, frame, v_i, v_ref)
-            z_k = _initial_z(layout, route, frame)
-            t_geometry += time.perf_counter() - t0
-            t0 = time.perf_counter()
-            solver, affine, tau0 = _build_inner(
-                layout, z_k, route, frame, rows, pair_paths, unbounded_paths, opts
-            )
+            lo, hi = _trust_bounds(inner.layout, inner.z_k, delta)
+            margins = _margins(inner.affine, lo, hi, opts.margin)
+            status, success, n_iter, z_new, tau_new = _solve(inner, lo, hi, margins)
             t_solver += time.perf_counter() - t0
-            inner = _Inner(solver, layout, z_k, affine, len(pair_paths), tau0, len(pinned))
-        t0 = time.perf_counter()
-        lo, hi = _trust_bounds(inner.layout, inner.z_k, delta)
-        margins = _margins(inner.affine, lo, hi, opts.margin)
-        status, success, n_iter, z_new, tau_new = _solve(inner, lo, hi, margins)
-        t_solver += time.perf_counter() - t0
-        record: dict[str, Any] = {
-            "iteration": iteration,
-            "trust_radius": delta * frame.scale,
-            "status": status,
-            "ipopt_iterations": n_iter,
-            "pinned_vertices": inner.n_pinned,
-            "accepted": False,
-        }
-        solves.append(record)
-        if not success or z_new is None:
-            record["reason"] = "ipopt failed"
-            delta *= 0.5
-            continue
-        t0 = time.perf_counter()
-        new_vertices = _positions_from_z(inner.layout, z_new, route, frame, env, slide_cut)
-        candidate = route.with_vertices(new_vertices)
-        why = _violation(env, candidate, star, watch)
-        new_score = None if why else _score(env, candidate, v_i, unserved)
-        t_geometry += time.perf_counter() - t0
-        if why is not None or new_score is None:
-            record["reason"] = why
-            delta *= 0.5
-            continue
-        record["v_prime"] = _v(new_score.speeds.v_prime)
-        record["n_unbounded"] = new_score.n_unbounded
-        if not _better(new_score, current):
-            record["reason"] = "exact v' did not decrease"
-            delta *= 0.5
-            continue
-        record["accepted"] = True
-        accepted += 1
-        step = float(np.max(np.abs(z_new - inner.z_k), initial=0.0))
-        gain = _relative_gain(current, new_score)
-        predicted = max(1.0 - tau_new / inner.tau0, 0.0) if inner.tau0 > 0 else 0.0
-        route, current = candidate, new_score
-        inner = None
-        if current.n_unbounded == 0 and score_in.n_unbounded == 0 and gain < opts.rel_tol:
-            stop = "small relative gain"
+            record: dict[str, Any] = {
+                "iteration": iteration,
+                "phase": phase,
+                "trust_radius": delta * frame.scale,
+                "status": status,
+                "ipopt_iterations": n_iter,
+                "pinned_vertices": inner.n_pinned,
+                "accepted": False,
+            }
+            iteration += 1
+            solves.append(record)
+            if not success or z_new is None:
+                record["reason"] = "ipopt failed"
+                delta *= 0.5
+                continue
+            t0 = time.perf_counter()
+            new_vertices = _positions_from_z(inner.layout, z_new, route, frame, env, slide_cut)
+            candidate = route.with_vertices(new_vertices)
+            why = _violation(env, candidate, star, watch)
+            new_score = None if why else _score(env, candidate, v_i, unserved)
+            t_geometry += time.perf_counter() - t0
+            if why is not None or new_score is None:
+                record["reason"] = why
+                delta *= 0.5
+                continue
+            record["v_prime"] = _v(new_score.speeds.v_prime)
+            record["n_unbounded"] = new_score.n_unbounded
+            if not _better(new_score, current):
+                record["reason"] = "exact v' did not decrease"
+                delta *= 0.5
+                continue
+            record["accepted"] = True
+            accepted += 1
+            phase_accepted += 1
+            step = float(np.max(np.abs(z_new - inner.z_k), initial=0.0))
+            gain = _relative_gain(current, new_score)
+            predicted = max(1.0 - tau_new / inner.tau0, 0.0) if inner.tau0 > 0 else 0.0
+            route, current = candidate, new_score
+            inner = None
+            if current.n_unbounded == 0 and score_in.n_unbounded == 0 and gain < opts.rel_tol:
+                phase_stop = "small relative gain"
+                break
+            if step >= 0.9 * delta and gain >= 0.75 * predicted:
+                delta = min(2.0 * delta, opts.max_radius)
+        stop = phase_stop
+        phase_reports.append(
+            {
+                "phase": phase,
+                "v_prime_before": _v(phase_start.speeds.v_prime),
+                "v_prime_after": _v(current.speeds.v_prime),
+                "accepted_steps": phase_accepted,
+                "stop_reason": phase_stop,
+            }
+        )
+        if max_iterations == 0 or phase_stop == "time limit":
             break
-        if step >= 0.9 * delta and gain >= 0.75 * predicted:
-            delta = min(2.0 * delta, opts.max_radius)
+
+    collapse: dict[str, Any] = {"tried": False, "accepted": False}
+    if max_iterations > 0 and current.finite_max > 0.0 and opts.collapse_length > 0.0:
+        t0 = time.perf_counter()
+        moved = _collapse_short_edges(
+            env, route, slide_cut, base_fixed, opts.collapse_length * frame.scale
+        )
+        if moved is not None:
+            collapse["tried"] = True
+            candidate = route.with_vertices(moved)
+            if _violation(env, candidate, star, watch) is None:
+                new_score = _score(env, candidate, v_i, unserved)
+                collapse["v_prime"] = _v(new_score.speeds.v_prime)
+                if _better(new_score, current):
+                    route, current = candidate, new_score
+                    collapse["accepted"] = True
+        t_geometry += time.perf_counter() - t0
 
     final = current
     seconds = time.perf_counter() - t_start
@@ -723,6 +794,8 @@ def refine(
         "trust_radius_history": history,
         "inner_solves": solves,
         "stop_reason": stop,
+        "phases": phase_reports,
+        "collapse": collapse,
         "seconds": {"geometry": t_geometry, "solver": t_solver, "total": seconds},
         "unbounded": _unbounded_report(score_in, final, unserved),
         "slide_representatives": slide_representatives,
@@ -730,6 +803,74 @@ def refine(
     }
     stage = Stage("refined", route, final.speeds.v_prime, seconds)
     return plan.with_stage(stage, final.speeds, refinement=report)
+
+
+def _collapse_short_edges(
+    env: Environment,
+    route: Route,
+    slide_cut: dict[int, int],
+    fixed: set[int],
+    length: float,
+) -> FloatArray | None:
+    """Vertices with every tree edge shorter than ``length`` collapsed, or None.
+
+    The trust region converges slowly to a zero-length pair path (the smoothed norms
+    flatten near 0), leaving v'_ij of order 1e-7 where 0 is reachable: two coverage
+    points on crossing cuts, say. Each short edge (a, b) is collapsed as the roles allow:
+    two sliding points to the crossing of their cuts (if it lies on both), a sliding
+    point to the projection of a fixed one on its cut, a free vertex onto the other end.
+    The caller checks the candidate exactly and keeps it only if v' decreases.
+    """
+    out = np.array(route.vertices, dtype=float)
+    changed = False
+
+    def role(i: int) -> str:
+        if i in fixed:
+            return "fixed"
+        return "slide" if i in slide_cut else "free"
+
+    for a, b in route.edges.tolist():
+        pa, pb = out[a], out[b]
+        if float(np.hypot(*(pb - pa))) >= length or np.array_equal(pa, pb):
+            continue
+        ra, rb = role(a), role(b)
+        if ra == "free" and rb == "free":
+            out[a] = out[b] = 0.5 * (pa + pb)
+        elif ra == "free":
+            out[a] = pb
+        elif rb == "free":
+            out[b] = pa
+        elif ra == "slide" and rb == "slide":
+            hit = _cut_crossing(env, slide_cut[a], slide_cut[b])
+            if hit is None:
+                continue
+            out[a] = out[b] = hit
+        elif ra == "slide" or rb == "slide":
+            s, f = (a, b) if ra == "slide" else (b, a)
+            seg = env.essential_cuts[slide_cut[s]].segment
+            d = seg[1] - seg[0]
+            t = float(np.clip((out[f] - seg[0]) @ d / (d @ d), 0.0, 1.0))
+            out[s] = seg[0] + t * d
+        else:
+            continue
+        changed = True
+    return out if changed else None
+
+
+def _cut_crossing(env: Environment, c1: int, c2: int) -> FloatArray | None:
+    """The crossing point of two essential cuts, or None if they do not cross."""
+    s1 = env.essential_cuts[c1].segment
+    s2 = env.essential_cuts[c2].segment
+    d1, d2 = s1[1] - s1[0], s2[1] - s2[0]
+    den = float(d1[0] * d2[1] - d1[1] * d2[0])
+    if abs(den) <= 1e-15 * float(np.hypot(*d1) * np.hypot(*d2)):
+        return None
+    w = s2[0] - s1[0]
+    t = float(w[0] * d2[1] - w[1] * d2[0]) / den
+    u = float(w[0] * d1[1] - w[1] * d1[0]) / den
+    if not (0.0 <= t <= 1.0 and 0.0 <= u <= 1.0):
+        return None
+    return s1[0] + t * d1
 
 
 def _relative_gain(old: _Score, new: _Score) -> float:

@@ -207,3 +207,28 @@ def test_convex_polygon_nothing_to_refine():
     after = refine(before)
     assert after.v_prime == 0.0
     assert after.extras["refinement"]["outer_iterations"] == 0
+
+
+def test_cut_crossing():
+    from optim.refine import _cut_crossing
+
+    env = environment("u_shape")  # its two cuts are parallel (x = 2 and x = 4)
+    assert _cut_crossing(env, 0, 1) is None
+
+
+def test_collapse_reaches_zero_on_crossing_cuts():
+    """Two coverage points on crossing cuts: the polish collapses the edge, v' = 0 exactly.
+
+    Without it the trust region stops at v' ~ 2e-7 (smoothed norms flatten near 0).
+    """
+    polygons = dict(shared_polygons(max_n=10))
+    name = "cgal_vis2_test_simple_polygon_17"
+    if name not in polygons:
+        pytest.skip("shared polygons absent")
+    before = plan(polygons[name], seed=0)
+    after = refine(before)
+    _check_invariants(before, after)
+    assert after.v_prime == 0.0
+    assert after.extras["refinement"]["collapse"]["accepted"]
+    off = refine(before, options=RefineOptions(collapse_length=0.0))
+    assert 0.0 < off.v_prime < 1e-5
