@@ -268,12 +268,48 @@ class TrackingContext:
     _edge_lengths: tuple[float, ...] = field(init=False, repr=False)
     _cums: tuple[tuple[float, ...], ...] = field(init=False, repr=False)
     _pockets_memo: dict[tuple[int, ...], tuple[int, ...]] = field(init=False, repr=False)
+    # Per-pair arrays for the vectorised urgent rule (_choose_urgent): region pocket ids
+    # padded with len(pockets) (an appended +inf distance), cores and lengths.
+    _region_ids: IntArray = field(init=False, repr=False)
+    _core_i: FloatArray = field(init=False, repr=False)
+    _core_j: FloatArray = field(init=False, repr=False)
+    _pair_length: FloatArray = field(init=False, repr=False)
+    _edge_coordinates: dict[int, tuple[IntArray, FloatArray, FloatArray]] = field(
+        init=False, repr=False
+    )
 
     def __post_init__(self) -> None:
         self._edge_ends = tuple((int(a), int(b)) for a, b in self.route.edges.tolist())
         self._edge_lengths = tuple(float(x) for x in self.route.edge_lengths.tolist())
         self._cums = tuple(tuple(float(c) for c in pair.cum.tolist()) for pair in self.pairs)
         self._pockets_memo = {}
+        pad = len(self.pockets)
+        ids = np.full((len(self.pairs), 2, 2), pad, dtype=np.int64)
+        for q, pair in enumerate(self.pairs):
+            for end, region in enumerate(pair.regions):
+                ids[q, end, : len(region)] = region[:2]
+        self._region_ids = ids
+        self._core_i = np.array([pair.cores[0] for pair in self.pairs], dtype=float)
+        self._core_j = np.array([pair.cores[1] for pair in self.pairs], dtype=float)
+        self._pair_length = np.array([pair.length for pair in self.pairs], dtype=float)
+        self._edge_coordinates = {}
+
+    def edge_coordinates(self, edge: int) -> tuple[IntArray, FloatArray, FloatArray]:
+        """Pairs through the interior of ``edge``: (pair ids, cum at the edge's first end,
+        +-1 for the direction the path runs along the edge); cached per edge."""
+        found = self._edge_coordinates.get(edge)
+        if found is None:
+            a, b = self._edge_ends[edge]
+            qs = self.edge_pairs[edge]
+            start = np.empty(len(qs))
+            sign = np.empty(len(qs))
+            for k, q in enumerate(qs):
+                ka, kb = self.path_index[q][a], self.path_index[q][b]
+                start[k] = self._cums[q][ka]
+                sign[k] = 1.0 if kb > ka else -1.0
+            found = (np.asarray(qs, dtype=np.int64), start, sign)
+            self._edge_coordinates[edge] = found
+        return found
 
     # ------------------------------------------------------------- constructors
     @classmethod
@@ -1230,6 +1266,69 @@ def _choose_urgent(
     t: float,
 ) -> tuple[int, int] | None:
     """The (pair, end) with the least slack rho d_e(x_I(t+)) - d_tree(x_g, p_e).
+
+    Ties go to the faster approach, then to the lower (pair index, end). The slack is
+    negative exactly when the guard is too far from p_e to reach it before the intruder
+    reaches R'_ij(p_e), so this follows the most endangered constraint.
+
+    Vectorised over the candidates (a step on a 1000-pair plan has ~900 of them); it
+    performs the same IEEE operations as :func:`_choose_urgent_reference`, the loop
+    form, and a test checks that both choose the same (pair, end).
+    """
+    if not candidates:
+        return None
+    wanted = ctx.pockets_of(candidates)
+    d_prev = np.append(ctx.pocket_distances(x_prev, wanted), math.inf)
+    d_new = np.append(ctx.pocket_distances(x_new, wanted), math.inf)
+    eps = ctx.env.eps
+    cand = np.asarray(candidates, dtype=np.int64)
+    ids = ctx._region_ids[cand]  # (c, 2, 2)
+    after = d_new[ids].min(axis=2)  # (c, 2): distance to the region of each end
+    before = d_prev[ids].min(axis=2)
+    s_guard = _path_coordinates(ctx, candidates, cand, edge, t)
+    gap = np.stack(
+        [s_guard - ctx._core_i[cand], ctx._pair_length[cand] - ctx._core_j[cand] - s_guard],
+        axis=1,
+    )
+    valid = ~np.isinf(after)  # the empty end of a one-ended pair never constrains
+    if not valid.any():
+        return None
+    # 0 * inf (rho = 0 on an invalid end) and inf - inf only arise on entries that
+    # np.where or the valid mask drop, as the loop form skips them
+    with np.errstate(invalid="ignore"):
+        reach = np.where(after <= eps, 0.0, ctx.rho * after)
+        slack = reach - np.maximum(gap, 0.0)
+    q_index = np.broadcast_to(cand[:, None], after.shape)[valid]
+    end_index = np.broadcast_to(np.arange(2)[None, :], after.shape)[valid]
+    # np.lexsort sorts by the last key first: slack, then approach, then pair, then end
+    order = np.lexsort((end_index, q_index, after[valid] - before[valid], slack[valid]))
+    k = int(order[0])
+    return int(q_index[k]), int(end_index[k])
+
+
+def _path_coordinates(
+    ctx: TrackingContext, candidates: Sequence[int], cand: IntArray, edge: int | None, t: float
+) -> FloatArray:
+    """:func:`_path_coordinate` for many candidate pairs at once."""
+    if edge is None:
+        return np.zeros(len(cand))
+    if tuple(candidates) == ctx.edge_pairs[edge]:
+        _, start, sign = ctx.edge_coordinates(edge)
+        return start + (sign * t) * ctx._edge_lengths[edge]
+    return np.array([_path_coordinate(ctx, q, edge, t) for q in candidates], dtype=float)
+
+
+def _choose_urgent_reference(
+    ctx: TrackingContext,
+    candidates: Sequence[int],
+    x_prev: FloatArray,
+    x_new: FloatArray,
+    edge: int | None,
+    t: float,
+) -> tuple[int, int] | None:
+    """Loop form of :func:`_choose_urgent`, kept as its test oracle.
+
+    The (pair, end) with the least slack rho d_e(x_I(t+)) - d_tree(x_g, p_e).
 
     Ties go to the faster approach, then to the lower (pair index, end). The slack is
     negative exactly when the guard is too far from p_e to reach it before the intruder
