@@ -1257,6 +1257,13 @@ def _choose(
     return None
 
 
+#: Below this many candidate pairs the loop form of the urgent rule is faster (numpy's
+#: per-call overhead); above it the vectorised form is (measured: a 40-vertex plan's
+#: /track request cost 380 us with the loop and 500 us vectorised; a 200-vertex plan's
+#: 1480 us with the loop and 650 us vectorised).
+VECTORISE_FROM = 64
+
+
 def _choose_urgent(
     ctx: TrackingContext,
     candidates: Sequence[int],
@@ -1269,12 +1276,24 @@ def _choose_urgent(
 
     Ties go to the faster approach, then to the lower (pair index, end). The slack is
     negative exactly when the guard is too far from p_e to reach it before the intruder
-    reaches R'_ij(p_e), so this follows the most endangered constraint.
-
-    Vectorised over the candidates (a step on a 1000-pair plan has ~900 of them); it
-    performs the same IEEE operations as :func:`_choose_urgent_reference`, the loop
-    form, and a test checks that both choose the same (pair, end).
+    reaches R'_ij(p_e), so this follows the most endangered constraint. Both forms give
+    the same choice (a test checks it); the faster one for the candidate count is used.
     """
+    if len(candidates) < VECTORISE_FROM:
+        return _choose_urgent_reference(ctx, candidates, x_prev, x_new, edge, t)
+    return _choose_urgent_vectorised(ctx, candidates, x_prev, x_new, edge, t)
+
+
+def _choose_urgent_vectorised(
+    ctx: TrackingContext,
+    candidates: Sequence[int],
+    x_prev: FloatArray,
+    x_new: FloatArray,
+    edge: int | None,
+    t: float,
+) -> tuple[int, int] | None:
+    """:func:`_choose_urgent` vectorised over the candidates (a step on a 1000-pair plan
+    has ~900 of them), with the same IEEE operations as the loop form."""
     if not candidates:
         return None
     wanted = ctx.pockets_of(candidates)

@@ -11,8 +11,8 @@ import pytest
 from proute.tracking import (
     TrackingContext,
     _candidate_pairs,
-    _choose_urgent,
     _choose_urgent_reference,
+    _choose_urgent_vectorised,
 )
 from tests.strategies import sample_points
 
@@ -32,7 +32,7 @@ def test_vectorised_urgent_choice_matches_the_loop(name: str) -> None:
         # interior positions, the two ends (vertex candidates) and exact vertices
         t = float(rng.choice([rng.random(), 0.0, 1.0]))
         candidates = _candidate_pairs(ctx, edge, t)
-        got = _choose_urgent(ctx, candidates, points[k], points[k + 1], edge, t)
+        got = _choose_urgent_vectorised(ctx, candidates, points[k], points[k + 1], edge, t)
         want = _choose_urgent_reference(ctx, candidates, points[k], points[k + 1], edge, t)
         assert got == want, (edge, t, points[k].tolist(), points[k + 1].tolist())
         checked += got is not None
