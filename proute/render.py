@@ -568,6 +568,19 @@ def _title(doc: Mapping[str, Any], route_doc: Mapping[str, Any], stage: str | No
 
 
 # ---------------------------------------------------------------------------- plan_svg
+def _polygon_element(canvas: _Canvas, ring: Any) -> str:
+    """The environment polygon, drawn the same way in every picture."""
+    return _el(
+        "polygon",
+        id="polygon",
+        points=canvas.points_attr(ring),
+        fill=PALETTE["polygon_fill"],
+        stroke=PALETTE["polygon_edge"],
+        stroke_width=canvas.u(1.8),
+        stroke_linejoin="round",
+    )
+
+
 def plan_svg(
     doc: Mapping[str, Any],
     *,
@@ -677,17 +690,7 @@ def plan_svg(
     u = canvas.unit
     body: list[str] = ['<g id="drawing">']
 
-    body.append(
-        _el(
-            "polygon",
-            id="polygon",
-            points=canvas.points_attr(polygon),
-            fill=PALETTE["polygon_fill"],
-            stroke=PALETTE["polygon_edge"],
-            stroke_width=canvas.u(1.8),
-            stroke_linejoin="round",
-        )
-    )
+    body.append(_polygon_element(canvas, polygon))
 
     body.append('<g id="star-regions">')
     for k, ring in stars:
@@ -988,17 +991,7 @@ def trajectories_svg(
     rows = math.ceil(len(entries) / columns)
     canvas = _Canvas.fit(ring, width, footer_rows=rows)
     body = ['<g id="drawing">']
-    body.append(
-        _el(
-            "polygon",
-            id="polygon",
-            points=canvas.points_attr(ring),
-            fill=PALETTE["polygon_fill"],
-            stroke=PALETTE["polygon_edge"],
-            stroke_width=canvas.u(1.8),
-            stroke_linejoin="round",
-        )
-    )
+    body.append(_polygon_element(canvas, ring))
     for name, path, colour, dash in (
         ("intruder-path", intruder, PALETTE["intruder"], True),
         ("guard-path", guard, PALETTE["route"], False),
