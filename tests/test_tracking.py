@@ -221,7 +221,7 @@ def _pairs_through(ctx: TrackingContext, g: np.ndarray) -> list[int]:
     return out
 
 
-#: agplib randsimple-20-1 (/work/shared/polygons/agplib_simplerand): with plan(seed=1) no
+#: agplib randsimple-20-1 (../shared/polygons/agplib_simplerand): with plan(seed=1) no
 #: route point meets the paper's all-pairs condition for any intruder start.
 RANDSIMPLE_20_1 = [
     [3.3453252939507365, 5.152417876757681],
