@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -262,8 +262,16 @@ def plan(
 
     t0 = time.perf_counter()
     simplified = simplify(env, route)
-    t_simplify = time.perf_counter() - t0
     speeds = compute_speeds(env, simplified, intruder_speed=intruder_speed, unserved=unserved)
+    if speeds.v_prime > pruned_speeds.v_prime:
+        # SPEC.md section 11 (a documented deviation from the paper): shortcuts can move
+        # the route so that shadows grow and some D_ij shrinks. When the result raised
+        # v', simplify again keeping only the passes that do not raise it. Measured
+        # rare (1 of 105 shared polygons in one bench/plan.py run, 0 in another), so the
+        # extra speed tables are paid only then.
+        simplified = simplify(env, route, accept=_no_rise(env, intruder_speed, unserved))
+        speeds = compute_speeds(env, simplified, intruder_speed=intruder_speed, unserved=unserved)
+    t_simplify = time.perf_counter() - t0
 
     stages = (
         Stage("rrt", grown.route, pruned_speeds.v_prime, t_rrt),
@@ -271,6 +279,18 @@ def plan(
         Stage("simplified", simplified, speeds.v_prime, t_simplify),
     )
     return Plan(env, simplified, speeds, stages, seed_used, intruder_speed, iterations, unserved)
+
+
+def _no_rise(
+    env: Environment, intruder_speed: float, unserved: tuple[int, ...]
+) -> Callable[[Route, Route], bool]:
+    """An ``accept`` veto for :func:`simplify`: the pass must not raise v'."""
+
+    def accept(before: Route, after: Route) -> bool:
+        kw = {"intruder_speed": intruder_speed, "unserved": unserved}
+        return compute_speeds(env, after, **kw).v_prime <= compute_speeds(env, before, **kw).v_prime
+
+    return accept
 
 
 #: Rounds of "assign representatives, grow into the R(v) still missed": a branch grown

@@ -187,3 +187,19 @@ def test_statistical_success_rate_on_small_shared_polygons() -> None:
             runs += 1
             ok += grow_rrt(env, seed=seed).status == "success"
     assert ok >= 0.99 * runs, f"{ok}/{runs} runs reached every essential cut"
+
+
+def test_simplify_veto_keeps_the_route_when_every_pass_is_refused() -> None:
+    """The accept hook the pipeline uses when a shortcut raised v' (SPEC.md section 11)."""
+    env = Environment(SCENES["square"])
+    verts = np.array([[0.5, 0.5], [1, 1], [1.5, 1.2], [2, 2], [3, 3]], dtype=float)
+    edges = np.array([[0, 1], [1, 2], [2, 3], [3, 4]])
+    route = Route(verts, edges, {0: 0, 1: 4})
+    assert simplify(env, route, accept=lambda before, after: False).n_vertices == 5
+    assert simplify(env, route, accept=lambda before, after: True).n_vertices == 2
+
+
+def test_simplified_stage_never_raises_v_prime_on_scenes() -> None:
+    for name in ("comb", "spiral", "rooms_corridor", "two_rooms_corridor"):
+        stages = {s.name: s for s in plan(SCENES[name], seed=5).stages}
+        assert stages["simplified"].v_prime <= stages["pruned"].v_prime, name
