@@ -20,7 +20,7 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.service.svc_helpers import REPO, LiveServer
+from tests.service.svc_helpers import REPO, LiveServer, running_server
 
 try:
     from playwright import sync_api
@@ -49,12 +49,8 @@ TRACK_DT = 0.1
 
 @pytest.fixture(scope="module")
 def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    server = LiveServer(tmp_path_factory.mktemp("e2e-store") / "proute.db")
-    server.start()
-    try:
+    with running_server(tmp_path_factory.mktemp("e2e-store") / "proute.db") as server:
         yield server
-    finally:
-        server.kill()
 
 
 @pytest.fixture(scope="module")

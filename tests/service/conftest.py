@@ -11,18 +11,14 @@ from collections.abc import Iterator
 
 import httpx
 import pytest
-from svc_helpers import LiveServer
+from svc_helpers import LiveServer, running_server
 
 
 @pytest.fixture(scope="module")
 def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
     """A real server on a fresh SQLite store, shared by a test module."""
-    server = LiveServer(tmp_path_factory.mktemp("store") / "proute.db")
-    server.start()
-    try:
+    with running_server(tmp_path_factory.mktemp("store") / "proute.db") as server:
         yield server
-    finally:
-        server.kill()
 
 
 @pytest.fixture(scope="module")

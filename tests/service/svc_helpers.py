@@ -9,6 +9,8 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -105,6 +107,17 @@ class LiveServer:
 
     def client(self, timeout: float = 60.0) -> httpx.Client:
         return httpx.Client(base_url=self.base_url, timeout=timeout)
+
+
+@contextmanager
+def running_server(store: Path) -> Iterator[LiveServer]:
+    """A started :class:`LiveServer` on the SQLite file ``store``, killed on exit."""
+    server = LiveServer(store)
+    server.start()
+    try:
+        yield server
+    finally:
+        server.kill()
 
 
 def comb(
