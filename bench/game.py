@@ -3,13 +3,20 @@
 Usage: ``python bench/game.py [--max-n 100] [--per-set 3] [--time-limit 60]``
 
 Table 1: shared polygons (no holes, n <= max_n, the first ``per_set`` of every set), the
-route of ``proute.pipeline.plan(seed=1)``: v' (SPEC.md 7), v_game estimate, v_game
-conservative (the certified bound, uniform step), ratios, cells, samples, seconds; where
-the uniform bound is infinite, the graded bound (guard-chosen step lengths 1, 1/2, 1/4 of
-tau and a mesh graded twice toward reflex vertices) on the first ``--graded`` (30) of them.
-Table 2: the simulator's intruders against the game policy at 1.1 x the certified speed
-(0.01 v_I when that is 0) for ``--steps`` steps: LOS fraction (claim: 1.0), violations.
-Table 3: convergence at h, h/2, h/4 (m = 2, 2.83, 4) on a few polygons, h = diam / 20.
+route of ``proute.pipeline.plan(seed=1)``: v' (SPEC.md 7) and the three games of
+:mod:`proute.game.solve` on the default grid (h = diam / 40, m = 2): the estimate, the
+reactive game (the issue's "conservative" discretisation; not a bound) and the certified
+bound, their ratios, cells, samples, seconds; where the uniform bound is infinite, the
+certified bound on the graded grid ``GRADED`` (guard-chosen step lengths 1, 1/2, 1/4 of
+tau, a mesh graded twice toward reflex vertices, two rounds of adaptive refinement) on
+the first ``--graded`` (30) of them.
+Table 2: the simulator's intruders against the certified policy at 1.1 x v_conservative
+(its claim: LOS 1.0, guaranteed), the reactive policy at 1.1 x v_reactive (the issue's
+claim for its "conservative" speed: LOS 1.0, not guaranteed) and the estimate's policy at
+1.1 x v_estimate (how far the estimate can be trusted), ``--steps`` steps.
+Table 3: convergence on rooms_corridor (hand-derived value 1.0) over a schedule of
+(h, m, K) and on a few shared polygons (graded grid) at h, h/2, h/4 (m = 2, 2.83, 4),
+h = diam / 20.
 """
 
 from __future__ import annotations
@@ -26,6 +33,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 POLYGONS = ROOT / ".." / "shared" / "polygons"
+#: The graded grid of table 1 (build_grid options).
+GRADED = {"reach_levels": (1.0, 0.5, 0.25), "grade_reflex": 2, "refine": 2}
+#: rooms_corridor schedule of table 3: (h, m, substeps).
+CORRIDOR_SCHEDULE = [(0.4, 2, 1), (0.2, 2, 1), (0.2, 2, 4), (0.1, 4, 1), (0.1, 4, 4), (0.05, 4, 4)]
 
 
 def _fmt(v: float) -> str:
@@ -33,7 +44,7 @@ def _fmt(v: float) -> str:
 
 
 def _ratio(a: float, b: float) -> str:
-    if math.isinf(a) or math.isinf(b) or b == 0:
+    if math.isinf(a) or math.isinf(b) or b == 0 or math.isnan(a) or math.isnan(b):
         return "-"
     return f"{a / b:.2f}"
 
@@ -52,28 +63,27 @@ def _polygons(max_n: int, per_set: int) -> list[tuple[str, list[list[float]]]]:
     return out
 
 
-def main() -> None:
-    """Print the three tables."""
-    from proute.game import game_convergence, game_speed
+def _row(name: str, n: int, p, r, plan_s: float | None) -> str:
+    plan_col = f"{plan_s:7.2f}" if plan_s is not None else " " * 7
+    return (
+        f"{name[:34]:34s} {n:4d} {r.n_cells:6d} {r.n_samples:5d} {_fmt(p.v_prime):>8s} "
+        f"{_fmt(r.v_estimate):>7s} {_fmt(r.v_reactive):>7s} {_fmt(r.v_conservative):>7s} "
+        f"{_ratio(p.v_prime, r.v_estimate):>7s} {_ratio(r.v_reactive, r.v_estimate):>7s} "
+        f"{_ratio(r.v_conservative, r.v_estimate):>8s} {plan_col} {r.seconds:7.2f} {r.status}"
+    )
+
+
+def table_speeds(args: argparse.Namespace) -> list[tuple]:
+    """Table 1; returns the rows table 2 simulates."""
+    from proute.game import build_grid, game_speed
     from proute.pipeline import plan
 
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--max-n", type=int, default=100)
-    parser.add_argument("--per-set", type=int, default=3)
-    parser.add_argument("--time-limit", type=float, default=60.0)
-    parser.add_argument("--convergence", type=int, default=3, help="polygons in table 3")
-    parser.add_argument("--graded", type=int, default=30, help="graded bounds in table 1")
-    parser.add_argument("--steps", type=int, default=2000, help="simulation steps, table 2")
-    args = parser.parse_args()
-    from proute.game import build_grid
-
-    header = (
+    print(
         f"{'polygon':34s} {'n':>4s} {'cells':>6s} {'G':>5s} {'v_prime':>8s} {'v_est':>7s} "
-        f"{'v_cons':>7s} {'vp/est':>7s} {'vp/cons':>8s} {'cons/est':>8s} {'plan_s':>7s} "
-        f"{'game_s':>7s} status"
+        f"{'v_rea':>7s} {'v_cons':>7s} {'vp/est':>7s} {'rea/est':>7s} {'cons/est':>8s} "
+        f"{'plan_s':>7s} {'game_s':>7s} status"
     )
-    print(header)
-    rows = []
+    rows, graded_left = [], args.graded
     for name, vertices in _polygons(args.max_n, args.per_set):
         t0 = time.perf_counter()
         try:
@@ -83,103 +93,140 @@ def main() -> None:
             continue
         plan_s = time.perf_counter() - t0
         r = game_speed(p.env, p.route, time_limit_s=args.time_limit)
-        grid = None
-        if math.isinf(r.v_conservative) and args.graded > 0:
-            args.graded -= 1
-            grid = build_grid(p.env, p.route, reach_levels=(1.0, 0.5, 0.25), grade_reflex=2)
+        print(_row(name, p.env.n, p, r, plan_s))
+        rows.append((name, p, r, None))
+        if math.isinf(r.v_conservative) and graded_left > 0:
+            graded_left -= 1
+            grid = build_grid(p.env, p.route, **GRADED)
             g = game_speed(p.env, p.route, grid=grid, time_limit_s=args.time_limit)
-            print(
-                f"{(name + ' graded')[:34]:34s} {p.env.n:4d} {g.n_cells:6d} {g.n_samples:5d} "
-                f"{_fmt(p.v_prime):>8s} {_fmt(g.v_estimate):>7s} {_fmt(g.v_conservative):>7s} "
-                f"{_ratio(p.v_prime, g.v_estimate):>7s} {_ratio(p.v_prime, g.v_conservative):>8s} "
-                f"{_ratio(g.v_conservative, g.v_estimate):>8s} {'':7s} {g.seconds:7.2f} {g.status}"
-            )
-            if math.isfinite(g.v_conservative):
-                rows.append((name + " graded", p, g, grid))
-        if math.isfinite(r.v_conservative):
-            rows.append((name, p, r, None))
-        print(
-            f"{name[:34]:34s} {p.env.n:4d} {r.n_cells:6d} {r.n_samples:5d} {_fmt(p.v_prime):>8s} "
-            f"{_fmt(r.v_estimate):>7s} {_fmt(r.v_conservative):>7s} "
-            f"{_ratio(p.v_prime, r.v_estimate):>7s} {_ratio(p.v_prime, r.v_conservative):>8s} "
-            f"{_ratio(r.v_conservative, r.v_estimate):>8s} {plan_s:7.2f} {r.seconds:7.2f} "
-            f"{r.status}"
-        )
+            print(_row(name + " graded", p.env.n, p, g, None))
+            rows.append((name + " graded", p, g, grid))
         sys.stdout.flush()
+    return rows
 
-    print()
-    print(f"game policy at 1.1 x v_conservative, {args.steps} steps, dt <= 0.05")
-    print(
-        f"{'polygon':34s} {'dt':>5s} {'v_g':>7s} {'intruder':>18s} {'LOS':>6s} {'first':>6s} "
-        f"{'max_v':>7s} off cap intr guaranteed"
-    )
-    from proute.game import GamePolicy
+
+def table_policies(args: argparse.Namespace, rows: list[tuple]) -> None:
+    """Table 2: LOS of both game policies against the simulator's intruders."""
+    from proute.game import GamePolicy, build_grid
     from proute.simulate import simulate
     from proute.tracking import TrackingContext
 
-    for name, p, r, grid in rows:
-        if grid is None:
-            grid = build_grid(p.env, p.route, intruder_speed=p.intruder_speed)
-        speed = 1.1 * r.v_conservative if r.v_conservative > 0 else 0.01 * p.intruder_speed
-        ctx = TrackingContext.from_plan(p)
-        # every step duration is a power-of-two multiple of the shortest one
-        shortest = float(grid.step_durations.min())
-        dt = shortest / math.ceil(shortest / 0.05 - 1e-9)  # <= 0.05, divides every step
-        guaranteed = GamePolicy(grid, speed, dt=dt).guaranteed
-        for strategy in ("random_waypoints", "greedy_escape", "worst_pair_shuttle"):
-            try:
-                s = simulate(
-                    ctx,
-                    strategy,
-                    guard="game",
-                    guard_speed=speed,
-                    dt=dt,
-                    steps=args.steps,
-                    seed=1,
-                    game_grid=grid,
-                )
-            except Exception as exc:  # a bench reports failures instead of stopping
-                print(f"{name[:40]:40s} {strategy}: {type(exc).__name__}: {exc}"[:160])
-                continue
-            first = "-" if s.first_loss is None else str(s.first_loss["step"])
-            print(
-                f"{name[:34]:34s} {dt:5.3f} {speed:7.3f} {strategy:>18s} {s.los_fraction:6.3f} "
-                f"{first:>6s} {s.max_guard_speed:7.3f} {s.off_route:3d} "
-                f"{s.speed_cap_violations:3d} {s.intruder_violations:4d} {guaranteed}"
-            )
-            sys.stdout.flush()
-
     print()
-    print("convergence: h, h/2, h/4 with m = 2, 2.83, 4 (v_I tau = m h), h = diam / 20")
     print(
-        f"{'polygon':34s} {'h':>8s} {'m':>5s} {'cells':>6s} {'G':>5s} {'v_est':>7s} "
-        f"{'v_cons':>7s} {'seconds':>8s} status"
+        f"game policies, {args.steps} steps, dt <= 0.05: certified ('game') at 1.1 x v_cons, "
+        "reactive at 1.1 x v_rea, estimate at 1.1 x v_est"
     )
+    print(
+        f"{'polygon':34s} {'guard':>13s} {'dt':>5s} {'v_g':>7s} {'intruder':>18s} {'LOS':>6s} "
+        f"{'first':>6s} {'max_v':>7s} off cap intr guaranteed"
+    )
+    for name, p, r, grid in rows:
+        ctx = TrackingContext.from_plan(p)
+        for guard, value in (
+            ("game", r.v_conservative),
+            ("game_reactive", r.v_reactive),
+            ("game_estimate", r.v_estimate),
+        ):
+            if not math.isfinite(value):
+                continue
+            if grid is None:
+                grid = build_grid(p.env, p.route, intruder_speed=p.intruder_speed)
+            speed = 1.1 * value if value > 0 else 0.01 * p.intruder_speed
+            durations = grid.step_durations if guard == "game" else np.array([grid.tau])
+            # every step duration is a power-of-two multiple of the shortest one
+            shortest = float(durations.min())
+            dt = shortest / math.ceil(shortest / 0.05 - 1e-9)  # <= 0.05, divides every step
+            game = "conservative" if guard == "game" else guard.removeprefix("game_")
+            guaranteed = GamePolicy(grid, speed, dt=dt, game=game).guaranteed
+            for strategy in ("random_waypoints", "greedy_escape", "worst_pair_shuttle"):
+                try:
+                    s = simulate(
+                        ctx,
+                        strategy,
+                        guard=guard,
+                        guard_speed=speed,
+                        dt=dt,
+                        steps=args.steps,
+                        seed=1,
+                        game_grid=grid,
+                    )
+                except Exception as exc:  # a bench reports failures instead of stopping
+                    print(f"{name[:34]:34s} {guard} {strategy}: {type(exc).__name__}: {exc}"[:160])
+                    continue
+                first = "-" if s.first_loss is None else str(s.first_loss["step"])
+                print(
+                    f"{name[:34]:34s} {guard:>13s} {dt:5.3f} {speed:7.3f} {strategy:>18s} "
+                    f"{s.los_fraction:6.3f} {first:>6s} {s.max_guard_speed:7.3f} "
+                    f"{s.off_route:3d} {s.speed_cap_violations:3d} {s.intruder_violations:4d} "
+                    f"{guaranteed}"
+                )
+                sys.stdout.flush()
+
+
+def _conv_row(name: str, r, substeps: int) -> str:
+    return (
+        f"{name[:34]:34s} {r.resolution:8.4f} {r.intruder_reach:5.2f} {substeps:3d} "
+        f"{r.n_cells:6d} {r.n_samples:5d} {_fmt(r.v_estimate):>7s} {_fmt(r.v_reactive):>7s} "
+        f"{_fmt(r.v_conservative):>7s} {_ratio(r.v_reactive, r.v_estimate):>7s} "
+        f"{_ratio(r.v_conservative, r.v_estimate):>8s} {r.seconds:8.2f} {r.status}"
+    )
+
+
+def table_convergence(args: argparse.Namespace, rows: list[tuple]) -> None:
+    """Table 3: the three speeds as the grid is refined."""
     from proute import Environment
+    from proute.game import game_convergence, game_speed
     from proute.route import Route
     from tests.scenes import SCENES
 
-    cases = [
-        (
-            "rooms_corridor (route y=2)",
-            Environment(SCENES["rooms_corridor"]),
-            Route(np.array([[4.0, 2.0], [8.0, 2.0]]), np.array([[0, 1]])),
+    print()
+    print("convergence (rooms_corridor: hand-derived v_game = 1.0; others: h = diam / 20,")
+    print("h, h/2, h/4 with m = 2, 2.83, 4; m h = v_I tau; K = sub-steps)")
+    print(
+        f"{'polygon':34s} {'h':>8s} {'m':>5s} {'K':>3s} {'cells':>6s} {'G':>5s} {'v_est':>7s} "
+        f"{'v_rea':>7s} {'v_cons':>7s} {'rea/est':>7s} {'cons/est':>8s} {'seconds':>8s} status"
+    )
+    env = Environment(SCENES["rooms_corridor"])
+    route = Route(np.array([[4.0, 2.0], [8.0, 2.0]]), np.array([[0, 1]]))
+    for h, m, k in CORRIDOR_SCHEDULE:
+        r = game_speed(
+            env, route, resolution=h, intruder_reach=m, substeps=k, time_limit_s=args.time_limit
         )
-    ]
-    finite = [row for row in rows if row[3] is None and row[2].v_estimate > 0]
-    for name, p, _, _ in finite[: max(0, args.convergence - 1)]:
-        cases.append((name, p.env, p.route))
-    for name, env, route in cases:
+        print(_conv_row("rooms_corridor (route y=2)", r, k))
+        sys.stdout.flush()
+    # shared polygons: the graded grid (the uniform bound is infinite on most of them)
+    graded = [row for row in rows if row[3] is not None and math.isfinite(row[2].v_conservative)]
+    for name, p, _, _ in graded[: args.convergence]:
         levels = game_convergence(
-            env, route, resolution=env.diam / 20, levels=3, time_limit_s=args.time_limit
+            p.env,
+            p.route,
+            resolution=p.env.diam / 20,
+            levels=3,
+            time_limit_s=args.time_limit,
+            **GRADED,
         )
         for r in levels:
-            print(
-                f"{name[:34]:34s} {r.resolution:8.4f} {r.intruder_reach:5.2f} {r.n_cells:6d} "
-                f"{r.n_samples:5d} {_fmt(r.v_estimate):>7s} {_fmt(r.v_conservative):>7s} "
-                f"{r.seconds:8.2f} {r.status}"
-            )
+            print(_conv_row(name, r, 1))
             sys.stdout.flush()
+
+
+def main() -> None:
+    """Print the three tables."""
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--max-n", type=int, default=100)
+    parser.add_argument("--per-set", type=int, default=3)
+    parser.add_argument("--time-limit", type=float, default=60.0)
+    parser.add_argument("--convergence", type=int, default=3, help="shared polygons, table 3")
+    parser.add_argument("--graded", type=int, default=30, help="graded bounds in table 1")
+    parser.add_argument("--steps", type=int, default=2000, help="simulation steps, table 2")
+    parser.add_argument("--skip", default="", help="tables to skip, e.g. '2,3'")
+    args = parser.parse_args()
+    skip = {t.strip() for t in args.skip.split(",") if t.strip()}
+    rows = table_speeds(args)
+    if "2" not in skip:
+        table_policies(args, rows)
+    if "3" not in skip:
+        table_convergence(args, rows)
 
 
 if __name__ == "__main__":

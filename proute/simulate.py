@@ -55,7 +55,7 @@ FloatArray = NDArray[np.float64]
 STRATEGIES = ("random_waypoints", "greedy_escape", "worst_pair_shuttle", "scripted")
 
 #: Guard strategies of :func:`simulate`: the paper's Algorithms 3-4, the pursuit game's.
-GUARDS = ("paper", "game")
+GUARDS = ("paper", "game", "game_reactive", "game_estimate")
 
 #: Random starts tried before reporting that no feasible guard start exists.
 _START_TRIES = 200
@@ -484,8 +484,11 @@ def simulate(
     rule
         Algorithm 4's selection rule (:func:`proute.tracking.track_step`); None = default.
     guard
-        ``"paper"`` (Algorithms 3 and 4) or ``"game"`` (:class:`proute.game.GamePolicy`
-        of the discretised pursuit game, built once; see :func:`_simulate_game`).
+        ``"paper"`` (Algorithms 3 and 4), ``"game"`` (:class:`proute.game.GamePolicy`
+        of the discretised pursuit game's certified fixed point, built once; see
+        :func:`_simulate_game`), ``"game_reactive"`` (the policy of the reactive game,
+        the issue's "conservative" discretisation, which is not a bound) or
+        ``"game_estimate"`` (the estimate's policy, not a bound either).
     game_grid
         For ``guard="game"``: a prebuilt :class:`proute.game.GameGrid` of this route
         (default ``build_grid(env, route, intruder_speed=v_I)``).
@@ -508,8 +511,11 @@ def simulate(
         raise InvalidOption(f"steps must be >= 1, got {steps}", field="steps")
     if guard not in GUARDS:
         raise InvalidOption(f"unknown guard {guard!r}; choose from {list(GUARDS)}", field="guard")
-    if guard == "game":
-        return _simulate_game(ctx, intruder, guard_speed, dt, int(steps), seed, script, game_grid)
+    if guard in ("game", "game_reactive", "game_estimate"):
+        game = "conservative" if guard == "game" else guard.removeprefix("game_")
+        return _simulate_game(
+            ctx, intruder, guard_speed, dt, int(steps), seed, script, game_grid, game
+        )
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     nav = Navigator(ctx.env)
     agent = _make_intruder(intruder, nav, rng, ctx, script)
@@ -578,6 +584,7 @@ def _simulate_game(
     seed: int | np.random.Generator | None,
     script: Any,
     grid: Any,
+    game: str = "conservative",
 ) -> SimulationResult:
     """:func:`simulate` with the pursuit game's guard (issue 8): same intruders, metrics.
 
@@ -599,7 +606,7 @@ def _simulate_game(
     agent = _make_intruder(intruder, nav, rng, ctx, script)
     if grid is None:
         grid = build_grid(ctx.env, ctx.route, intruder_speed=ctx.intruder_speed)
-    policy = GamePolicy(grid, cap, dt=dt)
+    policy = GamePolicy(grid, cap, dt=dt, game=game)
     starts = [agent.start()] + [None] * _START_TRIES
     state, x, last = None, None, None
     for k, preferred in enumerate(starts):

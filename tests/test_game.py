@@ -70,10 +70,11 @@ def test_corridor_between_rooms_close_to_hand_value() -> None:
     assert result.v_conservative >= result.v_estimate
     assert math.isfinite(result.v_conservative)
     doc = result.to_dict()
-    assert set(doc) == {"v_estimate", "v_conservative", "resolution", "seconds"}
+    assert set(doc) == {"v_estimate", "v_reactive", "v_conservative", "resolution", "seconds"}
+    assert result.v_estimate <= result.v_reactive <= result.v_conservative
 
 
-@pytest.mark.parametrize("game", ["estimate", "conservative"])
+@pytest.mark.parametrize("game", ["estimate", "reactive", "conservative"])
 def test_faster_guard_keeps_every_safe_state(game: str) -> None:
     env = environment("rooms_corridor")
     grid = build_grid(env, _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]]), resolution=0.5)
@@ -90,8 +91,10 @@ def test_conservative_safe_set_inside_estimate_safe_set() -> None:
     grid = build_grid(env, _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]]), resolution=0.5)
     for v in (0.5, 2.0, 8.0):
         cons = safe_set(grid, "conservative", v).safe
+        rea = safe_set(grid, "reactive", v).safe
         est = safe_set(grid, "estimate", v).safe
-        assert not (cons & ~est).any()
+        assert not (cons & ~rea).any()
+        assert not (rea & ~est).any()
 
 
 @st.composite
@@ -111,7 +114,7 @@ def test_conservative_at_least_estimate(case) -> None:
     env = Environment(vertices)
     assume(env.segment_in_polygon(ends[0], ends[1]))
     result = game_speed(env, _route(ends, [[0, 1]]), resolution=env.diam / 12, time_limit_s=20)
-    assert result.v_conservative >= result.v_estimate
+    assert result.v_conservative >= result.v_reactive >= result.v_estimate
 
 
 def test_policy_keeps_sight_at_conservative_speed() -> None:
@@ -258,3 +261,115 @@ def test_cli_simulate_game_guard(tmp_path, capsys) -> None:
     out = json.loads(capsys.readouterr().out)
     assert out["start_rule"] == "game" and out["los_fraction"] == 1.0
     assert out["guard_speed"] == 0.0  # the plan's speeds.game.v_conservative
+
+
+def _wall_hugging_tour(policy: GamePolicy, env: Environment, steps: int = 600) -> set[str]:
+    """Run ``policy`` against the hand-derived worst intruder of rooms_corridor."""
+    tour = [[3.95, 2.6], [3.95, 2.45], [8.05, 2.45], [8.05, 2.6], [11.5, 3.8], [8.05, 2.6]]
+    tour += [[8.05, 2.45], [3.95, 2.45], [3.95, 2.6], [0.5, 0.2]]
+    x = np.array([3.9, 3.5])
+    state = policy.initial_state(x)
+    reasons, goal = set(), 0
+    for _ in range(steps):
+        if float(np.hypot(*(np.array(tour[goal]) - x))) == 0.0:
+            goal = (goal + 1) % len(tour)
+        step = np.array(tour[goal]) - x
+        x = x + step / float(np.hypot(*step)) * min(float(np.hypot(*step)), 0.05)
+        state, move = policy.advance(state, x)
+        if move is not None:
+            reasons.add(move.reason)
+        assert env.sees(policy.position(state), x)
+    return reasons
+
+
+def test_substeps_policy_keeps_sight_and_walks_in_substeps() -> None:
+    # sub-steps (grid docstring): the path's early samples only see a smaller
+    # neighbourhood; still a bound, checked by running the policy. Each sub-step of a
+    # decision moves at most r / K along the sample tree.
+    env = environment("rooms_corridor")
+    route = _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]])
+    grid = build_grid(env, route, resolution=0.25, substeps=4)
+    assert grid.sub_sees.shape[:2] == (1, 4)
+    assert grid.sub_reach[0][-1] is grid.level_reach[0]
+    # the first sub-step's neighbourhoods are inside the last one's
+    first, last = grid.sub_reach[0][0], grid.sub_reach[0][-1]
+    assert ((first > 0).astype(np.int8) - (last > 0).astype(np.int8)).max() <= 0
+    result = game_speed(env, route, grid=grid)
+    assert math.isfinite(result.v_conservative)
+    plain = game_speed(env, route, resolution=0.25)
+    assert result.v_conservative < plain.v_conservative  # measured: 2.75 vs 4.00
+    policy = GamePolicy(grid, 1.1 * result.v_conservative, dt=0.05)
+    assert policy.guaranteed
+    move = policy.step(policy.start([4.5, 2.0]), [4.5, 2.0])
+    assert move.safe and len(move.waypoints) == 4
+    here = policy.start([4.5, 2.0])
+    for w in move.waypoints:
+        assert grid.distances[here, w] <= policy.radii[0] / 4 * (1 + 1e-9) + env.eps
+        here = w
+    assert _wall_hugging_tour(policy, env) == {"safe"}
+
+
+def test_refined_grid_covers_p_and_respects_finest_side() -> None:
+    from proute.pipeline import plan
+
+    p = plan(environment("comb").vertices.tolist(), seed=1)
+    base = build_grid(p.env, p.route, resolution=p.env.diam / 10, reach_levels=(1.0, 0.5))
+    grid = build_grid(p.env, p.route, resolution=p.env.diam / 10, reach_levels=(1.0, 0.5), refine=2)
+    h = grid.resolution
+    assert grid.sides.min() >= h / 2**3 * (1 - 1e-9)
+    assert grid.n_cells >= base.n_cells
+    # the cells still tile P: areas add up and no two overlap
+    import shapely
+
+    total = float(shapely.area(grid.cells).sum())
+    assert total == pytest.approx(p.env.shape.area, rel=1e-9)
+    assert shapely.union_all(grid.cells).area == pytest.approx(total, rel=1e-9)
+
+
+@pytest.mark.parametrize("game", ["reactive", "estimate"])
+def test_uncertified_policies_run_and_promise_nothing(game: str) -> None:
+    env = environment("rooms_corridor")
+    route = _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]])
+    grid = build_grid(env, route)
+    result = game_speed(env, route, grid=grid)
+    speed = result.v_reactive if game == "reactive" else result.v_estimate
+    policy = GamePolicy(grid, 1.1 * speed, dt=0.05, game=game)
+    assert not policy.guaranteed  # not a bound (solve module docstring)
+    state = policy.initial_state([4.5, 2.0])
+    assert state["key"]["game"] == game
+    for x in ([4.54, 2.0], [4.58, 2.02], [4.62, 2.04]):
+        state, move = policy.advance(state, x)
+        assert move is None or move.reason == "safe"
+        assert env.sees(policy.position(state), x)
+    certified = GamePolicy(grid, 1.1 * speed, dt=0.05)
+    from proute.errors import InvalidOption, InvalidState
+
+    with pytest.raises(InvalidState):  # a reactive state is refused by the other game
+        certified.advance(state, [4.5, 2.0])
+    with pytest.raises(InvalidOption):
+        GamePolicy(grid, 1.0, game="oracle")
+
+
+@pytest.mark.parametrize("bad", [0, 65, 1.5, True])
+def test_bad_substeps_and_refine_are_refused(bad) -> None:
+    from proute.errors import InvalidOption
+
+    env = environment("square")
+    with pytest.raises(InvalidOption):
+        build_grid(env, _route([[2.0, 2.0]]), resolution=1.0, substeps=bad)
+    if bad != 0:
+        with pytest.raises(InvalidOption):
+            build_grid(env, _route([[2.0, 2.0]]), resolution=1.0, refine=bad if bad != 65 else 9)
+
+
+def test_policy_refuses_an_intruder_jump(corridor_game: tuple) -> None:
+    from proute.errors import InvalidState
+
+    _, grid, result = corridor_game
+    policy = GamePolicy(grid, 1.1 * result.v_conservative, dt=0.05)
+    state = policy.initial_state([4.5, 2.0])
+    state, _ = policy.advance(state, [4.54, 2.0])  # 0.04 <= v_I dt = 0.05: fine
+    with pytest.raises(InvalidState) as caught:
+        policy.advance(state, [4.7, 2.0])  # 0.16 in one step
+    assert caught.value.code == "impossible_motion"
+    assert state["intruder"] == [4.54, 2.0]  # the refused step changed nothing

@@ -25,6 +25,20 @@ Step levels and grading (the conservative game; :mod:`proute.game.solve`)
     at level f the intruder in c runs ``f m s_c`` (s_c the side of c's square when
     grading, else h) and
     ``N_C`` and ``sees_reach`` are computed per level (``level_reach``, ``level_sees``).
+Adaptive refinement (``refine`` rounds, default 0)
+    The conservative game needs, after a step, one sample seeing whole the next
+    neighbourhood of every cell the intruder may have reached. Where no sample sees
+    the two-step neighbourhood ``N(N(c))`` (shortest level, first sub-step) whole, c and
+    the cells of its neighbourhood are split into quarters (down to ``h / 2**max_split``)
+    and the tables rebuilt, like grading but where the visibility needs it (narrow
+    visibility cones through doors, not only reflex vertices). Measured on the shared
+    polygons (closing note of issue 8): it turned 2 of 14 infinite graded bounds finite.
+Sub-steps (the conservative game; :mod:`proute.game.solve`)
+    ``substeps`` K (default 1): a step of duration T is cut into K sub-steps; during
+    sub-step j (1-based) the intruder is within reach ``j / K`` of the step's, so the
+    guard's samples there only have to see ``N_C`` at that fraction whole
+    (``sub_reach``, ``sub_sees``); K = 1 is the plain rule (the whole move sees the whole
+    step's neighbourhood).
     ``grade_reflex`` (default 0): squares within one side of a reflex vertex are split
     into quarters that many times, so cells and their steps shrink toward reflex
     vertices (where the guard has to stand on an essential cut to see both edges).
@@ -291,9 +305,11 @@ class GameGrid:
         (G, G) tree distances between samples.
     sees_centre, sees_cell, sees_reach
         (G, C) visibility tables (module docstring).
-    reach_conservative, reach_estimate
-        (C, C) CSR boolean matrices of N_C and N_E (diagonal included); row c of N_C uses
-        c's own reach ``reach_levels[cell_level[c]] * m h``.
+    reach_conservative, reach_tau, reach_estimate
+        (C, C) CSR boolean matrices (diagonal included): N_C at the first level (row c at
+        c's own reach ``reach_levels[0] * m s_c`` when graded), N_C at the uniform reach
+        ``m h`` of one tau (the reactive game's moves; the same matrix when uniform), and
+        N_E (the estimate's moves).
     reach_levels
         (L,) the step levels f of the conservative game, descending: at level f the
         intruder in cell c runs for ``f m s_c / v_I`` (s_c its square's side).
@@ -302,8 +318,14 @@ class GameGrid:
         that neighbourhood whole. ``sees_reach`` is their union over levels (a state is
         initially safe when some level's neighbourhood is seen whole).
     step_fractions, cell_step
-        (K,) distinct step durations over ``tau``, descending; (L, C) the index of cell
+        (D,) distinct step durations over ``tau``, descending; (L, C) the index of cell
         c's duration at each level.
+    substeps
+        K, the sub-steps per step.
+    sub_reach, sub_sees
+        Per level and sub-step j = 1..K: N_C (C, C) at reach ``(j / K) f m s_c``, and
+        (L, K, G, C) "g sees every cell of it whole". The last sub-step is the level's
+        whole step (``sub_reach[l][-1] is level_reach[l]``).
     seconds
         Time to build.
     """
@@ -327,12 +349,16 @@ class GameGrid:
     sees_cell: BoolArray
     sees_reach: BoolArray
     reach_conservative: sparse.csr_array
+    reach_tau: sparse.csr_array
     reach_estimate: sparse.csr_array
     reach_levels: FloatArray
     level_reach: tuple[sparse.csr_array, ...]
     level_sees: BoolArray
     step_fractions: FloatArray
     cell_step: IntArray
+    substeps: int
+    sub_reach: tuple[tuple[sparse.csr_array, ...], ...]
+    sub_sees: BoolArray
     seconds: float
 
     @property
@@ -483,22 +509,50 @@ def _level_reach(
     reach: FloatArray,
     levels: FloatArray,
     sees_cell: BoolArray,
-) -> tuple[list[sparse.csr_array], BoolArray, FloatArray, IntArray]:
-    """N_C at every step level, and who sees each neighbourhood whole.
+    substeps: int = 1,
+) -> tuple[list[list[sparse.csr_array]], BoolArray, FloatArray, IntArray]:
+    """N_C at every step level and sub-step, and who sees each neighbourhood whole.
 
     ``reach`` (C,) is each cell's full reach (``m`` times its square's side). Returns
-    (N_C per level, sees_reach (L, G, C), the distinct step fractions of ``tau`` in
-    descending order, (L, C) each cell's step at each level as an index into them).
+    (N_C per level and sub-step, sees (L, K, G, C), the distinct step fractions of
+    ``tau`` in descending order, (L, C) each cell's step at each level as an index
+    into them).
     """
     unseen = (~sees_cell).T.astype(np.float32)  # (C, G)
-    mats, seen = [], []
+    mats: list[list[sparse.csr_array]] = []
+    seen: list[list[BoolArray]] = []
     for f in levels:
-        mat = _reach_conservative(env, cells, float(f) * reach)
-        mats.append(mat)
-        seen.append(((mat @ unseen) < 0.5).T)
+        row_m, row_s = [], []
+        for j in range(1, substeps + 1):
+            mat = _reach_conservative(env, cells, float(f) * reach * (j / substeps))
+            row_m.append(mat)
+            row_s.append(((mat @ unseen) < 0.5).T)
+        mats.append(row_m)
+        seen.append(row_s)
     fraction = levels[:, None] * (reach / float(reach.max()))[None, :]
     distinct, index = np.unique(-np.round(fraction, 12), return_inverse=True)
-    return mats, np.ascontiguousarray(np.stack(seen)), -distinct, index.reshape(fraction.shape)
+    return mats, np.ascontiguousarray(np.array(seen)), -distinct, index.reshape(fraction.shape)
+
+
+def _to_refine(
+    sub_mats: list[list[sparse.csr_array]], sees_cell: BoolArray, sides: FloatArray, finest: float
+) -> BoolArray:
+    """Cells to split by ``build_grid(refine=...)`` (never below ``finest``).
+
+    A state (g, c) can only survive if, after the step, one sample sees whole the next
+    neighbourhood of every cell the intruder may have reached: the two-step
+    neighbourhood ``N(N(c))`` at the shortest level and first sub-step. Cells where no
+    sample does are split, with the cells of their neighbourhood (a big neighbour would
+    stay in it whole).
+    """
+    smallest = sub_mats[-1][0]  # the last level is the shortest step
+    two = (smallest @ smallest) > 0.5
+    unseen = (~sees_cell).T.astype(np.float32)  # (C, G)
+    bad = ~(((two.astype(np.float32) @ unseen) < 0.5).any(axis=1))  # (C,)
+    if not bad.any():
+        return bad
+    near = (smallest.T @ bad.astype(np.float32)) > 0.5
+    return (bad | near) & (sides > finest * (1 + 1e-9))
 
 
 def _near_reflex(env: Environment, nominal: FloatArray, sides: FloatArray) -> BoolArray:
@@ -591,6 +645,8 @@ def build_grid(
     max_split: int = 3,
     reach_levels: tuple[float, ...] = (1.0,),
     grade_reflex: int = 0,
+    substeps: int = 1,
+    refine: int = 0,
 ) -> GameGrid:
     """Discretise P and the route for the game (module docstring; issue 8).
 
@@ -618,6 +674,12 @@ def build_grid(
         Squares within one side of a reflex vertex are split into quarters, this many
         times (a mesh graded toward reflex vertices; at most ``max_split``). With
         grading a cell's reach is ``m`` times its own square's side (else ``m h``).
+    substeps
+        K >= 1: sub-steps per step of the conservative game (module docstring).
+    refine
+        Rounds of adaptive refinement (module docstring): cells whose smallest
+        neighbourhood no sample sees whole are split, with that neighbourhood's cells,
+        down to ``h / 2**max_split``. Implies graded reach (``m`` times a cell's side).
 
     Returns
     -------
@@ -650,6 +712,12 @@ def build_grid(
         )
     if route.n_vertices == 0:
         raise InvalidOption("the route has no vertex", field="route")
+    if isinstance(refine, bool) or not isinstance(refine, int) or not 0 <= refine <= 8:
+        raise InvalidOption(f"refine must be an integer in [0, 8], got {refine!r}", field="refine")
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 64:
+        raise InvalidOption(
+            f"substeps must be an integer in [1, 64], got {substeps!r}", field="substeps"
+        )
     samples, sample_edges, owner = _samples(route, delta)
     distances = _tree_distances(samples, sample_edges)
     cells, nominal, sides = _grid_cells(env, h)
@@ -673,14 +741,35 @@ def build_grid(
     sees_centre = np.hstack([d[3] for d in done])
     sees_cell = np.hstack([d[4] for d in done])
     reach = intruder_reach * h
-    own = sides if grade_reflex > 0 else np.full(len(cells), h)  # graded: reach ~ cell side
-    mats, sees_levels, steps, cell_step = _level_reach(
-        env, cells, intruder_reach * own, levels, sees_cell
+    graded = grade_reflex > 0 or refine > 0
+    own = sides if graded else np.full(len(cells), h)  # graded: reach ~ cell side
+    sub_mats, sub_sees, steps, cell_step = _level_reach(
+        env, cells, intruder_reach * own, levels, sees_cell, substeps
     )
+    for _ in range(refine):
+        split = _to_refine(sub_mats, sees_cell, sides, h / 2**max_split)
+        if not split.any():
+            break
+        new_cells, new_nominal, new_sides = _split(
+            env, cells[split], nominal[split], sides[split], h
+        )
+        new_centres = _cell_centres(new_cells, new_nominal)
+        new_sc, new_cell = _cell_visibility(env, samples, new_cells, new_centres, h)
+        cells = np.concatenate([cells[~split], new_cells])
+        nominal = np.vstack([nominal[~split], new_nominal])
+        sides = np.concatenate([sides[~split], new_sides])
+        sees_centre = np.hstack([sees_centre[:, ~split], new_sc])
+        sees_cell = np.hstack([sees_cell[:, ~split], new_cell])
+        centres = _cell_centres(cells, nominal)
+        own = sides
+        sub_mats, sub_sees, steps, cell_step = _level_reach(
+            env, cells, intruder_reach * own, levels, sees_cell, substeps
+        )
+    mats = [row[-1] for row in sub_mats]
+    sees_levels = np.ascontiguousarray(sub_sees[:, -1])
     uniform = levels[0] == 1.0 and bool((own == h).all())
-    n_e = _reach_estimate(
-        mats[0] if uniform else _reach_conservative(env, cells, reach), nominal, reach
-    )
+    reach_tau = mats[0] if uniform else _reach_conservative(env, cells, reach)
+    n_e = _reach_estimate(reach_tau, nominal, reach)
     return GameGrid(
         env=env,
         route=route,
@@ -701,11 +790,15 @@ def build_grid(
         sees_cell=np.ascontiguousarray(sees_cell),
         sees_reach=np.ascontiguousarray(sees_levels.any(axis=0)),
         reach_conservative=mats[0],
+        reach_tau=reach_tau,
         reach_estimate=n_e,
         reach_levels=levels,
         level_reach=tuple(mats),
         level_sees=sees_levels,
         step_fractions=steps,
         cell_step=cell_step,
+        substeps=int(substeps),
+        sub_reach=tuple(tuple(row) for row in sub_mats),
+        sub_sees=sub_sees,
         seconds=time.perf_counter() - start,
     )

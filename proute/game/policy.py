@@ -1,14 +1,20 @@
 """The conservative game's guard policy as a tracking strategy (issue 8; SPEC.md 10).
 
-At a decision the guard, at sample g, snaps the intruder to its cell c and moves to the
-nearest sample g' (tree distance <= r = v_g T, T the decision period) such that every
-sample of the path g -> g' sees every cell of ``N_C(c)`` and every ``(g', c')``,
-``c' in N_C(c)``, is safe: the witness of :mod:`proute.game.solve`'s conservative fixed
-point. Between decisions it runs along that path at speed <= v_g, so, while the intruder's
-speed is <= v_I, it keeps line of sight at every instant (the argument in
-:mod:`proute.game.solve`). Decisions come every ``k = floor(tau / dt)`` simulator steps
-(T = k dt <= tau, so the intruder's move between decisions stays in ``N_C``); the fixed
-point is solved at ``r = v_g T``.
+At a decision the guard, at sample g, snaps the intruder to its cell c and picks the
+longest usable step level whose chain of sub-steps is safe (:func:`proute.game.solve.
+_stages`): sub-step by sub-step, the nearest sample g_j within ``r / K`` (tree distance,
+r = v_g T, T the decision period, K = ``grid.substeps``) along a path whose samples all
+see the sub-step's neighbourhood whole and from which the rest of the chain is safe. It
+then runs along the walk g -> g_1 -> ... -> g_K at speed v_g and waits at g_K: it is
+never later than the game's schedule (sub-step j ends at time j T / K; arriving early
+puts it on a later sub-step's path, whose samples see a larger neighbourhood), so while
+the intruder's speed is <= v_I it keeps line of sight at every instant (the argument in
+:mod:`proute.game.solve`). Decisions come every ``k = floor(T_l / dt)`` simulator steps
+(the period ``k dt <= T_l``, so the intruder's move between decisions stays in ``N_C``);
+the fixed point is solved at ``r = v_g k dt``. When dt does not divide the step,
+``k dt < T_l`` and the guard's reach per decision shrinks by the factor ``k dt / T_l``:
+:attr:`GamePolicy.speed_factor` says by how much the guard speed must exceed the grid's
+certified speed for a guarantee at this dt.
 
 When no safe move exists (the state left the safe set: a slower guard, a start outside
 the safe set, or dt > tau) the policy falls back and says so (``reason``): first to a
@@ -29,7 +35,15 @@ from numpy.typing import NDArray
 from proute.errors import InvalidOption, InvalidState
 
 from .grid import GameGrid
-from .solve import SafeSet, _all_components, _fixed_point, _initial
+from .solve import (
+    SafeSet,
+    _fixed_point,
+    _game_components,
+    _initial,
+    _plans,
+    _reach_matrix,
+    _stages,
+)
 
 __all__ = ["GameMove", "GamePolicy"]
 
@@ -56,6 +70,8 @@ class GameMove:
         Tree distance from g to g'.
     steps
         Simulator steps until the next decision (the chosen step's duration over dt).
+    waypoints
+        The sub-step ends g_1 .. g_K (``(sample,)`` for a fallback).
     """
 
     sample: int
@@ -65,10 +81,11 @@ class GameMove:
     reason: str
     distance: float
     steps: int
+    waypoints: tuple[int, ...] = ()
 
 
 class GamePolicy:
-    """Guard strategy from the conservative fixed point (module docstring).
+    """Guard strategy from a game's fixed point (module docstring).
 
     Parameters
     ----------
@@ -77,30 +94,54 @@ class GamePolicy:
     guard_speed
         v_g >= 0 (0: the guard stays where it starts).
     dt
-        Simulator step (> 0); None means one decision per tau.
+        Simulator step (> 0); None means one decision per (shortest) step.
+    game
+        ``"conservative"`` (the certified game, default), ``"reactive"`` (the issue's
+        "conservative" discretisation, :mod:`proute.game.solve`: the guard snaps the
+        intruder's observed position to its cell c' and runs toward the nearest sample
+        g' within ``v_g tau`` with ``(g', c')`` safe; not a guarantee) or ``"estimate"``
+        (the same with the estimate's fixed point). How far these two can be trusted is
+        for the simulator to say (bench/game.py).
 
     Attributes
     ----------
     steps_per_decision
-        (L,) simulator steps between decisions, per reach level of the intruder's cell:
-        ``k_l = floor(tau_l / dt)`` (at least 1), ``tau_l = tau * grid.reach_levels[l]``.
+        (D,) simulator steps between decisions, per step duration of the grid:
+        ``k = floor(T / dt)`` (at least 1).
     periods
-        (L,) ``T_l = k_l dt``, time between decisions.
+        (D,) ``k dt``, time between decisions.
     radii
-        (L,) ``r_l = v_g T_l``, the guard's reach per decision.
+        (D,) ``v_g k dt``, the guard's reach per decision.
     fixed_point
-        The conservative :class:`~proute.game.solve.SafeSet` at those radii.
+        The game's :class:`~proute.game.solve.SafeSet` at those radii.
     guaranteed
-        Whether the fixed point is feasible and ``dt <= tau_l`` for every level in use
-        (then LOS is kept at all times from a start returned by :meth:`start`).
+        Conservative game only: the fixed point is feasible and ``dt <= T`` for some
+        duration (then LOS is kept at all times from a start returned by :meth:`start`).
+        Always False for the reactive game and the estimate.
+    speed_factor
+        ``max T / (k dt)`` over usable durations: at this dt, ``speed_factor`` times the
+        grid's speed is needed for the same fixed point (1.0 when dt divides every step).
     """
 
-    def __init__(self, grid: GameGrid, guard_speed: float, *, dt: float | None = None) -> None:
+    def __init__(
+        self,
+        grid: GameGrid,
+        guard_speed: float,
+        *,
+        dt: float | None = None,
+        game: str = "conservative",
+    ) -> None:
         if not (math.isfinite(guard_speed) and guard_speed >= 0):
             raise InvalidOption(f"guard_speed must be >= 0, got {guard_speed}", field="guard_speed")
+        if game not in ("conservative", "reactive", "estimate"):
+            raise InvalidOption(
+                f"unknown game {game!r}; choose 'conservative', 'reactive' or 'estimate'",
+                field="game",
+            )
         self.grid = grid
+        self.game = game
         self.guard_speed = float(guard_speed)
-        taus = grid.step_durations
+        taus = grid.step_durations if game == "conservative" else np.array([grid.tau])
         self.dt = float(taus.min()) if dt is None else float(dt)
         if not (math.isfinite(self.dt) and self.dt > 0):
             raise InvalidOption(f"dt must be > 0, got {dt}", field="dt")
@@ -108,29 +149,54 @@ class GamePolicy:
         self.steps_per_decision = np.maximum(1, np.floor(taus / self.dt + 1e-9)).astype(np.int64)
         self.periods = self.steps_per_decision * self.dt
         self.radii = np.where(usable, self.guard_speed * self.periods, np.nan)
-        self._comps = _all_components(grid)
+        self.speed_factor = (
+            float(np.max(taus[usable] / self.periods[usable])) if usable.any() else math.inf
+        )
+        if game != "conservative":
+            # Neither game is a bound, and both let the guard answer a move it sees only
+            # at the period's end: run once per period, the policy would answer a period
+            # late (measured: LOS lost within the first period, at any speed). So these
+            # policies decide at every simulator step, toward the game's answer at the
+            # period's reach ``v_g tau``: a heuristic, judged by the simulator.
+            self.steps_per_decision = np.ones(1, dtype=np.int64)
+            self.periods = np.array([self.dt])
+            self.radii = np.where(usable, self.guard_speed * taus, np.nan)
+            self.speed_factor = 1.0 if usable.any() else math.inf
+        self._comps = _game_components(grid, game)  # type: ignore[arg-type]
         self.fixed_point: SafeSet = _fixed_point(
             grid,
-            "conservative",
+            game,  # type: ignore[arg-type]
             self.radii,
-            _initial(grid, "conservative"),
+            _initial(grid, game),  # type: ignore[arg-type]
             self._comps,
             math.inf,
             stop_when_infeasible=False,
         )
-        self.guaranteed = bool(self.fixed_point.feasible and usable.any())
-        unsafe = (~self.fixed_point.safe).T.astype(np.float32)
-        # per level: g' whose every next state is safe (and which sees the neighbourhood)
-        self._witness = [
-            ((grid.level_reach[lv] @ unsafe).T < 0.5) & grid.level_sees[lv]
-            for lv in range(len(grid.reach_levels))
-        ]
+        self.guaranteed = bool(
+            game == "conservative" and self.fixed_point.feasible and usable.any()
+        )
+        self._chains: list[list[NDArray[np.bool_]]] = []
+        if game == "conservative":
+            reaches = {
+                k: _reach_matrix(grid, float(self.radii[k]) / grid.substeps)
+                for k in range(len(self.radii))
+                if self.radii[k] == self.radii[k]
+            }
+            # per level: W_0 .. W_K of the fixed point (the chains the decisions follow)
+            self._chains = _stages(
+                grid, self.fixed_point.safe, _plans(grid, self._comps, self.radii), reaches
+            )
+        self._tree_edges = {(int(a), int(b)) for a, b in grid.sample_edges} | {
+            (int(b), int(a)) for a, b in grid.sample_edges
+        }
         self._key = {
             "guard_speed": self.guard_speed,
             "dt": self.dt,
             "samples": grid.n_samples,
             "cells": grid.n_cells,
         }
+        if game != "conservative":  # states of the two games must not mix
+            self._key["game"] = game
 
     # ------------------------------------------------------------------ decisions
     def start(self, intruder: Any) -> int:
@@ -167,49 +233,107 @@ class GamePolicy:
             raise InvalidState(f"guard sample {g} out of range", sample=g)
         c = grid.locate(intruder_point)
         dist = grid.distances[g]
+        if self.game != "conservative":
+            return self._react(g, c)
         for lv in range(len(grid.reach_levels)):  # the longest usable step first
             k = int(grid.cell_step[lv, c])
-            if not self.radii[k] == self.radii[k]:
+            if not self.radii[k] == self.radii[k] or not self._chains[lv][0][g, c]:
                 continue
-            reach = dist <= float(self.radii[k]) * (1 + 1e-12) + grid.env.eps
-            label = self._comps[lv].label[:, c]
-            if label[g] >= 0:
-                ok = reach & (label == label[g]) & self._witness[lv][:, c]
-                if ok.any():
-                    return self._move(g, ok, c, k, True, "safe")
+            waypoints = self._chain(lv, k, g, c)
+            if waypoints is not None:
+                return self._move(g, waypoints, c, k, True, "safe")
         k = int(np.nanargmax(np.where(self.radii == self.radii, self.periods, np.nan)))
         reach = dist <= float(self.radii[k]) * (1 + 1e-12) + grid.env.eps
         ok = reach & self.fixed_point.safe[:, c]
-        if ok.any():
-            return self._move(g, ok, c, k, False, "fallback_safe")
-        seen = grid.reach_conservative[[c], :].toarray().ravel() > 0
-        score = np.where(reach, grid.sees_cell[:, seen].sum(axis=1), -1)
-        best = score == score.max()
-        return self._move(g, best, c, k, False, "fallback_visibility")
+        if not ok.any():
+            seen = grid.reach_conservative[[c], :].toarray().ravel() > 0
+            score = np.where(reach, grid.sees_cell[:, seen].sum(axis=1), -1)
+            ok = score == score.max()
+            reason = "fallback_visibility"
+        else:
+            reason = "fallback_safe"
+        cand = np.nonzero(ok)[0]
+        target = int(cand[np.argmin(dist[cand])])
+        return self._move(g, (target,), c, k, False, reason)
+
+    def _react(self, g: int, c: int) -> GameMove:
+        """Reactive game and estimate: the nearest sample within the period's reach
+        with ``(g', c)`` safe for the observed cell c, else the nearest reachable one
+        seeing c (whole, for the reactive game; its centre, for the estimate)."""
+        grid = self.grid
+        dist = grid.distances[g]
+        reach = dist <= float(self.radii[0]) * (1 + 1e-12) + grid.env.eps
+        safe = self.fixed_point.safe[:, c]
+        ok, reason = reach & safe, "safe"
+        if not ok.any():
+            seen = grid.sees_cell if self.game == "reactive" else grid.sees_centre
+            ok = reach & seen[:, c]
+            ok = ok if ok.any() else reach
+            reason = "fallback_visibility"
+        cand = np.nonzero(ok)[0]
+        target = int(cand[np.argmin(dist[cand])])
+        return self._move(g, (target,), c, 0, reason == "safe", reason)
+
+    def _chain(self, lv: int, k: int, g: int, c: int) -> tuple[int, ...] | None:
+        """The sub-step ends g_1 .. g_K of a safe step from ``(g, c)`` at level lv.
+
+        Each g_j is the nearest sample within a sub-step's reach, in the component of
+        the sub-step's mask holding the previous end, with ``W_j[g_j, c]`` (so a g_j
+        exists whenever ``W_{j-1}`` holds at the previous end).
+        """
+        grid = self.grid
+        radius = float(self.radii[k]) / grid.substeps * (1 + 1e-12) + grid.env.eps
+        chain = self._chains[lv]
+        here, out = g, []
+        for j in range(grid.substeps):
+            label = self._comps[lv][j].label[:, c]
+            if label[here] < 0:
+                return None
+            dist = grid.distances[here]
+            ok = (dist <= radius) & (label == label[here]) & chain[j + 1][:, c]
+            if not ok.any():
+                return None
+            cand = np.nonzero(ok)[0]
+            here = int(cand[np.argmin(dist[cand])])
+            out.append(here)
+        return tuple(out)
 
     def _move(
-        self, g: int, ok: NDArray[np.bool_], c: int, step: int, safe: bool, reason: str
+        self, g: int, waypoints: tuple[int, ...], c: int, step: int, safe: bool, reason: str
     ) -> GameMove:
-        cand = np.nonzero(ok)[0]
-        k = int(cand[np.argmin(self.grid.distances[g, cand])])
-        p = self.grid.samples[k]
+        walk = self._walk(g, waypoints)
+        p = self.grid.samples[walk[-1]]
         return GameMove(
-            k,
+            walk[-1],
             (float(p[0]), float(p[1])),
             c,
             safe,
             reason,
-            float(self.grid.distances[g, k]),
+            self.walk_length(walk),
             int(self.steps_per_decision[step]),
+            waypoints,
         )
+
+    def _walk(self, g: int, waypoints: tuple[int, ...]) -> list[int]:
+        """The sample walk g -> g_1 -> ... (tree paths joined)."""
+        walk = [g]
+        for w in waypoints:
+            walk += self.grid.sample_tree.path(walk[-1], w)[1:]
+        return walk
+
+    def walk_length(self, path: list[int]) -> float:
+        """Length of a walk of adjacent samples (a state's ``path``)."""
+        d = self.grid.distances
+        return float(sum(d[a, b] for a, b in itertools.pairwise(path)))
 
     # ---------------------------------------------------------- stepping with dt
     def initial_state(self, intruder: Any) -> dict[str, Any]:
         """JSON-serialisable tracking state at the start (guard at :meth:`start`).
 
-        ``path`` is the sample path being followed, ``travelled`` the distance along it,
+        ``path`` is the sample walk being followed, ``travelled`` the distance along it,
         ``wait`` the steps left before the next decision, ``key`` the policy's parameters
-        (a state is refused by a policy with other parameters).
+        (a state is refused by a policy with other parameters), ``intruder`` the last
+        observed intruder position (the next one must be within ``v_I dt`` of it).
 
         Raises
         ------
@@ -217,7 +341,15 @@ class GamePolicy:
             No safe sample for the intruder's start (:meth:`start`).
         """
         g = self.start(intruder)
-        return {"strategy": "game", "path": [g], "travelled": 0.0, "wait": 0, "key": self._key}
+        x = [float(v) for v in np.asarray(intruder, dtype=float).reshape(2)]
+        return {
+            "strategy": "game",
+            "path": [g],
+            "travelled": 0.0,
+            "wait": 0,
+            "key": self._key,
+            "intruder": x,
+        }
 
     def _parse(self, state: Any) -> tuple[list[int], float, int]:
         """Validate a state (see :meth:`initial_state`)."""
@@ -237,13 +369,15 @@ class GamePolicy:
         n = self.grid.n_samples
         if not path or any(not 0 <= k < n for k in path) or wait < 0:
             raise InvalidState("malformed game state: bad path or wait", field="state")
-        tree = self.grid.distances
-        steps = [float(tree[a, b]) for a, b in itertools.pairwise(path)]
-        total = float(tree[path[0], path[-1]])
+        if len(path) > (self.grid.substeps + 1) * n + 1 or any(
+            (a, b) not in self._tree_edges for a, b in itertools.pairwise(path)
+        ):
+            raise InvalidState(
+                "malformed game state: path is not a walk on the sample tree", field="state"
+            )
+        total = self.walk_length(path)
         if not (math.isfinite(travelled) and 0.0 <= travelled <= total + 1e-9):
             raise InvalidState("malformed game state: travelled", field="state")
-        if abs(sum(steps) - total) > 1e-6 * max(1.0, total):
-            raise InvalidState("malformed game state: path is not a tree path", field="state")
         return path, travelled, wait
 
     def position(self, state: dict[str, Any]) -> FloatArray:
@@ -280,14 +414,17 @@ class GamePolicy:
             A malformed state, or one issued by a policy with other parameters.
         """
         path, travelled, wait = self._parse(state)
+        x_new = np.asarray(intruder, dtype=float).reshape(2)
+        if "intruder" in state:  # states issued before the field existed are not checked
+            self._check_jump(state["intruder"], x_new)
         move = None
         if wait <= 0:
             here = path[-1]
             move = self.step(here, intruder)
-            path = self.grid.sample_tree.path(here, move.sample)
+            path = self._walk(here, move.waypoints)
             travelled = 0.0
             wait = move.steps
-        total = float(self.grid.distances[path[0], path[-1]])
+        total = self.walk_length(path)
         travelled = min(total, travelled + self.guard_speed * self.dt)
         out = {
             "strategy": "game",
@@ -295,5 +432,32 @@ class GamePolicy:
             "travelled": travelled,
             "wait": wait - 1,
             "key": self._key,
+            "intruder": [float(x_new[0]), float(x_new[1])],
         }
         return out, move
+
+    def _check_jump(self, previous: Any, x_new: FloatArray) -> None:
+        """The intruder cannot have moved farther than ``v_I dt`` (geodesically): the
+        policy's guarantee assumes it (as :func:`proute.tracking.track_step` does)."""
+        try:
+            x_prev = np.asarray(previous, dtype=float).reshape(2)
+        except (TypeError, ValueError) as exc:
+            raise InvalidState(f"malformed game state: intruder: {exc}", field="state") from exc
+        if not np.isfinite(x_prev).all():
+            raise InvalidState("malformed game state: intruder", field="state")
+        env = self.grid.env
+        speed = self.grid.intruder_speed
+        limit = speed * self.dt * (1.0 + 1e-6) + 10.0 * env.eps
+        straight = float(np.hypot(*(x_new - x_prev)))
+        if straight <= limit and env.sees(x_prev, x_new):
+            return
+        travelled = straight if straight > limit else env.geodesic.point_distance(x_prev, x_new)
+        if travelled > limit:
+            raise InvalidState(
+                f"the intruder moved {travelled:.6g} (geodesic) from {x_prev.tolist()} to "
+                f"{x_new.tolist()} in dt = {self.dt:g}, more than v_I dt = "
+                f"{speed * self.dt:.6g}",
+                code="impossible_motion",
+                distance=travelled,
+                limit=speed * self.dt,
+            )

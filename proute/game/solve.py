@@ -9,6 +9,20 @@ Estimate (intruder moves first, visibility to cell centres)
     ``c' in N_E(c)`` some guard move ``g'`` (``d_tree(g, g') <= r``) has ``S(g', c')``.
     The guard reacts to the observed move and is checked only at step ends, at centres:
     an approximation of the continuous game, neither an upper nor a lower bound.
+Reactive (intruder moves first, whole cells: the issue's "conservative", as far as finite)
+    ``S_0(g, c)``: g sees c whole. ``S(g, c)`` survives while for every intruder move
+    ``c' in N_C(c)`` (every cell within reach ``m h`` of c, one tau) some guard move
+    ``g'`` (``d_tree(g, g') <= r``) has ``S(g', c')``. Every reactive-safe state is
+    estimate-safe (a whole cell includes its centre, ``N_E`` is within ``N_C``), so
+    ``v_reactive >= v_estimate``. The issue also asks for "guard visibility along its
+    whole move": that is left out, because it makes the game infinite on every
+    non-trivial shared polygon (measured, bench/game.py): the move starts at g, so g
+    would have to see every cell the intruder may reach whole, the conservative game's
+    requirement without its guarantee. Not a bound either (the guard answers a move it
+    sees at the step's end); its policy, deciding at every simulator step, is judged by
+    the simulator (bench/game.py, table 2). Whole cells are what matter: the estimate's
+    policy loses an intruder that hides behind a reflex vertex in a cell whose centre
+    the guard sees.
 Conservative (guard moves first, whole cells, whole moves)
     ``S_0(g, c)``: g sees every cell of ``N_C(c)``. ``S(g, c)`` survives while some guard
     move ``g'`` (``d_tree(g, g') <= r``) has every sample of the tree path g -> g' seeing
@@ -41,20 +55,22 @@ Step lengths chosen by the guard (``grid.reach_levels``, default one level)
 
 Which value is a bound
     Only ``v_conservative`` is: a guard at that speed provably keeps LOS at all times
-    (from a start in the safe set, up to ``eps``). The estimate is neither an upper nor a
-    lower bound. The issue's "literal" variant (intruder moves first to a cell of N_C(c);
-    the guard then moves seeing that new cell whole along its move) is **not** a bound
-    of the continuous game either: it checks the intruder only at step ends, while in
-    continuous time the guard has to react before the step ends (at k tau + epsilon the
-    intruder can already be in a cell adjacent to c that g does not see); it is the
-    estimate with whole cells. It is not computed. Cell splitting alone cannot repair
-    the uniform bound either: on the shared polygons every cell is seen whole by some
-    sample after splitting; what fails is seeing the step's whole neighbourhood.
-    With one level and no grading, every conservative-safe state is estimate-safe (same witness g',
-    ``N_E`` within ``N_C``, seeing a cell whole includes its centre), so
-    v_conservative >= v_estimate; with several levels that need not hold, and the
-    reported estimate is capped at v_conservative (the true minimum speed is at most the
-    bound).
+    (from a start in the safe set, up to ``eps``). The estimate and the reactive game
+    are neither upper nor lower bounds: they check the intruder only at step ends,
+    while in continuous time the guard has to react before the step ends (at
+    k tau + epsilon the intruder can already be in a cell adjacent to c that g does not
+    see). Cell splitting alone cannot repair the uniform bound: on the shared polygons
+    every cell is seen whole by some sample after splitting; what fails is seeing the
+    step's whole neighbourhood.
+    With one level, one sub-step and no grading, every conservative-safe state is
+    reactive-safe (one witness g' for every c', seeing all of ``N_C(c)``), so
+    v_conservative >= v_reactive >= v_estimate; with several levels that need not hold,
+    and the reported estimate is capped at v_conservative (the true minimum speed is at
+    most the bound).
+    What the simulator shows (bench/game.py, table 2): the certified policy never lost
+    the intruder; the reactive policy at 1.1 x v_reactive did not either in the runs
+    reported in the closing note; the estimate's policy at 1.1 x v_estimate loses an
+    intruder that hides behind a reflex vertex (its cell's centre stays in sight).
 
 Fixed points are computed by Kleene iteration from ``S_0`` (bounded by G * C rounds, as
 each round removes a state or stops) with dense float32 products for "some sample within
@@ -75,6 +91,7 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import sparse
 
 from proute.errors import InvalidOption
 from proute.geometry import Environment
@@ -93,7 +110,7 @@ __all__ = [
 
 BoolArray = NDArray[np.bool_]
 IntArray = NDArray[np.int64]
-Game = Literal["estimate", "conservative"]
+Game = Literal["estimate", "reactive", "conservative"]
 
 
 class _Timeout(Exception):
@@ -107,7 +124,7 @@ class SafeSet:
     Attributes
     ----------
     game
-        ``"estimate"`` or ``"conservative"``.
+        ``"estimate"``, ``"reactive"`` or ``"conservative"``.
     radius
         r = v_g tau, the guard's reach per step along the tree.
     safe
@@ -150,9 +167,16 @@ def _components(grid: GameGrid, mask: BoolArray) -> _Components:
     return _Components(label, len(uniq), (uniq % max(n_c, 1)).astype(np.int64))
 
 
-def _reach_matrix(grid: GameGrid, radius: float) -> NDArray[np.float32]:
-    """(G, G) float32: sample g' within tree distance ``radius`` of g."""
-    return (grid.distances <= radius * (1 + 1e-12) + grid.env.eps).astype(np.float32)
+def _reach_matrix(grid: GameGrid, radius: float) -> Any:
+    """(G, G) float32: sample g' within tree distance ``radius`` of g.
+
+    Sparse (CSR) when under a tenth of the pairs are within reach (short sub-steps), as
+    the products with it then cost nnz * Q instead of G^2 * Q.
+    """
+    near = grid.distances <= radius * (1 + 1e-12) + grid.env.eps
+    if near.mean() < 0.1:
+        return sparse.csr_array(near.astype(np.float32))
+    return near.astype(np.float32)
 
 
 def _check_time(deadline: float) -> None:
@@ -160,19 +184,84 @@ def _check_time(deadline: float) -> None:
         raise _Timeout
 
 
+#: Per level and sub-step: the components of ``sub_sees[l, j]`` and, per step duration
+#: index k in use, the components whose cell has that duration at level l.
+_Plan = list[list[tuple[_Components, list[tuple[int, IntArray]]]]]
+
+
+def _plans(grid: GameGrid, comps: tuple[tuple[_Components, ...], ...], radii: Any) -> _Plan:
+    usable = [k for k in range(len(radii)) if radii[k] == radii[k]]
+    out: _Plan = []
+    for lv, row in enumerate(comps):
+        subs = []
+        for comp in row:
+            comp_step = grid.cell_step[lv][comp.cell]
+            groups = [(k, np.nonzero(comp_step == k)[0]) for k in usable]
+            subs.append((comp, [(k, cols) for k, cols in groups if cols.size]))
+        out.append(subs)
+    return out
+
+
+def _move(
+    comp: _Components,
+    groups: list[tuple[int, IntArray]],
+    reaches: Mapping[int, Any],
+    good: BoolArray,
+) -> BoolArray:
+    """(G, C): some g' with ``good[g', c]`` within one sub-step of g along a path of
+    samples that all lie in c's component of the sub-step's mask (so all see its
+    neighbourhood whole); False outside the mask."""
+    n_g, n_c = good.shape
+    label = comp.label
+    gi, ci = np.nonzero(good & (label >= 0))
+    expanded = np.zeros((n_g, comp.count), dtype=np.float32)
+    expanded[gi, label[gi, ci]] = 1.0
+    hit = np.zeros((n_g, comp.count), dtype=bool)
+    for k, cols in groups:
+        hit[:, cols] = (reaches[k] @ expanded[:, cols]) > 0.5  # (G, Q_k)
+    rows = np.broadcast_to(np.arange(n_g)[:, None], (n_g, n_c))
+    return np.where(label >= 0, hit[rows, np.maximum(label, 0)], False)
+
+
+def _stages(
+    grid: GameGrid, safe: BoolArray, plans: _Plan, reaches: Mapping[int, Any]
+) -> list[list[BoolArray]]:
+    """Per level, ``W_0 .. W_K`` (G, C) of the conservative game at safe set ``safe``.
+
+    ``W_K[g, c]``: a guard at g at the end of a step begun with the intruder in c sees
+    the step's whole neighbourhood and every next state ``(g, c')`` is safe;
+    ``W_{j-1}``: one sub-step (reach r / K, every sample of the path seeing the
+    sub-step's neighbourhood whole) leads to ``W_j``. ``W_0`` is the survival condition.
+    """
+    unsafe = (~safe).T.astype(np.float32)
+    out = []
+    for lv, subs in enumerate(plans):
+        if not any(groups for _, groups in subs):
+            out.append([np.zeros_like(safe)] * (grid.substeps + 1))
+            continue
+        w = ((grid.level_reach[lv] @ unsafe).T < 0.5) & grid.sub_sees[lv, -1]
+        chain = [w]
+        for comp, groups in reversed(subs):
+            w = _move(comp, groups, reaches, w)
+            chain.append(w)
+        out.append(chain[::-1])
+    return out
+
+
 def _fixed_point(
     grid: GameGrid,
     game: Game,
     radii: Any,
     start: BoolArray,
-    comps: tuple[_Components, ...] | None,
+    comps: tuple[tuple[_Components, ...], ...] | None,
     deadline: float,
     stop_when_infeasible: bool = True,
 ) -> SafeSet:
     """Greatest fixed point below ``start`` (which must contain it).
 
     ``radii``: the guard's reach per step, one value for the estimate, one per entry of
-    ``grid.step_fractions`` for the conservative game (NaN: that step is not allowed).
+    ``grid.step_fractions`` for the conservative game (NaN: that step is not allowed);
+    a sub-step reaches ``radii / grid.substeps``.
     """
     r = np.atleast_1d(np.asarray(radii, dtype=float))
     s = start.copy()
@@ -180,37 +269,27 @@ def _fixed_point(
     rounds = 0
     if game == "estimate":
         reach = _reach_matrix(grid, float(r[0]))
+    elif game == "reactive":
+        reach = _reach_matrix(grid, float(r[0]))
     else:
         assert comps is not None
-        reaches = {k: _reach_matrix(grid, float(r[k])) for k in range(len(r)) if r[k] == r[k]}
-        plans = []
-        for lv, comp in enumerate(comps):
-            comp_step = grid.cell_step[lv][comp.cell]
-            groups = [(k, np.nonzero(comp_step == k)[0]) for k in reaches]
-            plans.append((comp, [(k, cols) for k, cols in groups if cols.size]))
-        rows = np.broadcast_to(np.arange(n_g)[:, None], (n_g, n_c))
+        reaches = {
+            k: _reach_matrix(grid, float(r[k]) / grid.substeps)
+            for k in range(len(r))
+            if r[k] == r[k]
+        }
+        plans = _plans(grid, comps, r)
     for rounds in range(1, n_g * n_c + 2):
         _check_time(deadline)
-        if game == "estimate":
+        if game in ("estimate", "reactive"):
             some = (reach @ s.astype(np.float32)) > 0.5  # (G, C): a safe g' for cell c'
-            bad = grid.reach_estimate @ (~some).T.astype(np.float32)  # (C, G)
+            moves = grid.reach_estimate if game == "estimate" else grid.reach_tau
+            bad = moves @ (~some).T.astype(np.float32)  # (C, G)
             new = s & (bad.T < 0.5)
         else:
             some = np.zeros_like(s)
-            unsafe = (~s).T.astype(np.float32)
-            for lv, (comp, groups) in enumerate(plans):
-                if not groups:
-                    continue
-                bad = grid.level_reach[lv] @ unsafe
-                good = (bad.T < 0.5) & grid.level_sees[lv]  # every next cell safe from g'
-                label = comp.label
-                gi, ci = np.nonzero(good)
-                expanded = np.zeros((n_g, comp.count), dtype=np.float32)
-                expanded[gi, label[gi, ci]] = 1.0
-                hit = np.zeros((n_g, comp.count), dtype=bool)
-                for k, cols in groups:
-                    hit[:, cols] = (reaches[k] @ expanded[:, cols]) > 0.5  # (G, Q_k)
-                some |= np.where(label >= 0, hit[rows, np.maximum(label, 0)], False)
+            for chain in _stages(grid, s, plans, reaches):
+                some |= chain[0]
             new = s & some
         feasible = bool(new.any(axis=0).all())
         if np.array_equal(new, s):
@@ -221,20 +300,40 @@ def _fixed_point(
     return SafeSet(game, float(r[0]), s, bool(s.any(axis=0).all()), rounds)
 
 
-def _all_components(grid: GameGrid) -> tuple[_Components, ...]:
-    return tuple(_components(grid, grid.level_sees[lv]) for lv in range(len(grid.reach_levels)))
+def _game_components(grid: GameGrid, game: Game) -> tuple[tuple[_Components, ...], ...] | None:
+    """The sample-forest components a game's path moves need (None for the estimate)."""
+    if game in ("estimate", "reactive"):
+        return None
+    return _all_components(grid)
+
+
+def _all_components(grid: GameGrid) -> tuple[tuple[_Components, ...], ...]:
+    """Components of every level's and sub-step's mask (``grid.sub_sees``)."""
+    return tuple(
+        tuple(_components(grid, grid.sub_sees[lv, j]) for j in range(grid.substeps))
+        for lv in range(len(grid.reach_levels))
+    )
 
 
 def _level_radii(grid: GameGrid, game: Game, guard_speed: float) -> NDArray[np.float64]:
     """The guard's reach per step at ``guard_speed``: v_g tau, or v_g times each duration."""
     cap = float(grid.distances.max()) + 1.0
-    if game == "estimate":
+    if game in ("estimate", "reactive"):
         return np.array([min(guard_speed * grid.tau, cap)])
     return np.minimum(guard_speed * grid.step_durations, cap)
 
 
 def _initial(grid: GameGrid, game: Game) -> BoolArray:
-    return grid.sees_centre.copy() if game == "estimate" else grid.sees_reach.copy()
+    """The start of the Kleene iteration: a superset of the game's fixed point.
+
+    Conservative: g sees the first sub-step's neighbourhood whole at some level (W_0
+    requires it; with one sub-step that is ``sees_reach``).
+    """
+    if game == "estimate":
+        return grid.sees_centre.copy()
+    if game == "reactive":
+        return grid.sees_cell.copy()
+    return np.ascontiguousarray(grid.sub_sees[:, 0].any(axis=0))
 
 
 def safe_set(grid: GameGrid, game: Game, guard_speed: float) -> SafeSet:
@@ -253,11 +352,11 @@ def safe_set(grid: GameGrid, game: Game, guard_speed: float) -> SafeSet:
     -------
     SafeSet
     """
-    if game not in ("estimate", "conservative"):
+    if game not in ("estimate", "reactive", "conservative"):
         raise InvalidOption(f"unknown game {game!r}", field="game")
     if not guard_speed >= 0:
         raise InvalidOption(f"guard_speed must be >= 0, got {guard_speed}", field="guard_speed")
-    comps = _all_components(grid) if game == "conservative" else None
+    comps = _game_components(grid, game)
     return _fixed_point(
         grid,
         game,
@@ -274,10 +373,10 @@ def _speeds(grid: GameGrid, game: Game) -> NDArray[np.float64]:
     d = grid.distances[np.triu_indices(grid.n_samples, 1)]
     tol = max(grid.env.eps, 1e-12 * grid.resolution)
     d = np.unique(np.r_[0.0, np.round(d / tol) * tol])
-    if game == "estimate":
+    if game in ("estimate", "reactive"):
         taus = np.array([grid.tau])
     else:
-        taus = grid.step_durations
+        taus = grid.step_durations / grid.substeps  # a sub-step's reach is v_g tau / K
     return np.unique(np.concatenate([d / t for t in taus]))
 
 
@@ -298,7 +397,7 @@ def _bisect(
     deadline: float,
     max_tests: int,
 ) -> _Search:
-    comps = _all_components(grid) if game == "conservative" else None
+    comps = _game_components(grid, game)
     radii = speeds  # bisection over candidate speeds (the name is kept for the bracket)
     search = _Search(lo, len(radii), None)
     start = _initial(grid, game)
@@ -340,6 +439,9 @@ class GameResult:
     v_estimate
         Estimated minimum guard speed (approximation; ``math.inf`` when even a guard that
         jumps anywhere loses, e.g. some cell's centre is seen by no sample).
+    v_reactive
+        The reactive game's speed (the issue's "conservative" discretisation; not a
+        bound, module docstring).
     v_conservative
         Certified guard speed: an upper bound of the minimum speed (module docstring).
     resolution
@@ -349,7 +451,7 @@ class GameResult:
     status
         ``"ok"``, or ``"time_limit"`` / ``"test_limit"`` when a search stopped early (then
         the speeds are the smallest feasible ones found, still valid for the conservative).
-    estimate_bracket, conservative_bracket
+    estimate_bracket, reactive_bracket, conservative_bracket
         (infeasible, feasible) speeds bracketing each threshold.
     n_cells, n_samples, tau, guard_step, intruder_reach, intruder_speed
         The discretisation (:class:`~proute.game.grid.GameGrid`).
@@ -358,11 +460,13 @@ class GameResult:
     """
 
     v_estimate: float
+    v_reactive: float
     v_conservative: float
     resolution: float
     seconds: float
     status: str
     estimate_bracket: tuple[float, float]
+    reactive_bracket: tuple[float, float]
     conservative_bracket: tuple[float, float]
     n_cells: int
     n_samples: int
@@ -376,6 +480,7 @@ class GameResult:
         """``speeds.game`` of the plan document (API.md): unbounded speeds are null."""
         return {
             "v_estimate": _json_speed(self.v_estimate),
+            "v_reactive": _json_speed(self.v_reactive),
             "v_conservative": _json_speed(self.v_conservative),
             "resolution": self.resolution,
             "seconds": self.seconds,
@@ -383,7 +488,7 @@ class GameResult:
 
 
 def _json_speed(v: float) -> float | None:
-    return None if math.isinf(v) else float(v)
+    return None if not math.isfinite(v) else float(v)
 
 
 def _speed(speeds: NDArray[np.float64], k: int) -> float:
@@ -399,10 +504,12 @@ def game_speed(
     intruder_reach: float = 2.0,
     guard_step: float | None = None,
     conservative: bool = True,
+    reactive: bool = True,
     tolerance: float = 0.01,
     time_limit_s: float = 60.0,
     max_tests: int = 64,
     grid: GameGrid | None = None,
+    **grid_options: Any,
 ) -> GameResult:
     """Minimum guard speed of a route by the discretised pursuit game (issue 8).
 
@@ -422,6 +529,8 @@ def game_speed(
         delta, the guard sample spacing (default ``h / 8``).
     conservative
         Also compute the certified speed (when False, ``v_conservative`` is NaN).
+    reactive
+        Also compute the reactive game's speed (when False, ``v_reactive`` is NaN).
     tolerance
         Relative width at which a bisection stops (the grid's own quantum, about
         ``v_I delta / (m h)``, is usually coarser).
@@ -431,11 +540,15 @@ def game_speed(
         Cap on fixed points per search.
     grid
         A prebuilt discretisation (then the discretisation arguments are ignored).
+    **grid_options
+        Further :func:`~proute.game.grid.build_grid` options (``substeps``,
+        ``reach_levels``, ``grade_reflex``, ``max_split``).
 
     Returns
     -------
     GameResult
-        ``v_estimate <= v_conservative``; both ``math.inf`` when no guard speed suffices.
+        ``v_estimate <= v_reactive``; the estimate is capped at ``v_conservative``;
+        ``math.inf`` when no guard speed suffices.
 
     Raises
     ------
@@ -447,6 +560,7 @@ def game_speed(
         raise InvalidOption(f"tolerance must be >= 0, got {tolerance}", field="tolerance")
     if not (time_limit_s > 0):
         raise InvalidOption(f"time_limit_s must be > 0, got {time_limit_s}", field="time_limit_s")
+    prebuilt = grid is not None
     if grid is None:
         grid = build_grid(
             env,
@@ -455,42 +569,57 @@ def game_speed(
             intruder_speed=intruder_speed,
             intruder_reach=intruder_reach,
             guard_step=guard_step,
+            **grid_options,
         )
     deadline = time.perf_counter() + time_limit_s
-    speeds_est = _speeds(grid, "estimate")
+    speeds_est = _speeds(grid, "estimate")  # the reactive game has the same candidates
     speeds_cons = _speeds(grid, "conservative")
     status = "ok"
     rounds = 0
     est = _Search(-1, len(speeds_est), None)
+    rea = _Search(-1, len(speeds_est), None)
     cons = _Search(-1, len(speeds_cons), None)
     try:
         est = _bisect(grid, "estimate", speeds_est, -1, tolerance, deadline, max_tests)
         rounds += est.rounds
+        if reactive:
+            # reactive-safe implies estimate-safe: the estimate's infeasible speeds are
+            # infeasible here too
+            rea = _bisect(grid, "reactive", speeds_est, est.lo, tolerance, deadline, max_tests)
+            rounds += rea.rounds
         if conservative:
-            # one uniform step: conservative-safe implies estimate-safe (module docstring),
-            # so the estimate's infeasible speeds are infeasible here too
+            # one uniform step: conservative-safe implies reactive- and estimate-safe
+            # (module docstring), so their infeasible speeds are infeasible here too
             lo = -1
-            if len(grid.step_fractions) == 1 and est.lo >= 0:
-                lo = int(np.searchsorted(speeds_cons, speeds_est[est.lo], side="right")) - 1
+            floor = rea.lo if reactive else est.lo
+            if len(grid.step_fractions) == 1 and grid.substeps == 1 and floor >= 0:
+                lo = int(np.searchsorted(speeds_cons, speeds_est[floor], side="right")) - 1
             cons = _bisect(grid, "conservative", speeds_cons, lo, tolerance, deadline, max_tests)
             rounds += cons.rounds
     except _Timeout:
         status = "time_limit"
     tau = grid.tau
     v_est = _speed(speeds_est, est.hi)
+    v_rea = _speed(speeds_est, rea.hi) if reactive else math.nan
     v_cons = _speed(speeds_cons, cons.hi) if conservative else math.nan
-    if conservative and v_cons < v_est:  # the true minimum speed is <= the certified bound
-        v_est = v_cons
-    searches = ((speeds_est, est), (speeds_cons, cons)) if conservative else ((speeds_est, est),)
+    if conservative:  # the true minimum speed is <= the certified bound
+        v_est = min(v_est, v_cons)
+    # v_rea is not capped: it is its own game's value (its policy needs a feasible fixed
+    # point; capped, a reported finite speed could have no safe start)
+    searches = [(speeds_est, est)]
+    searches += [(speeds_est, rea)] if reactive else []
+    searches += [(speeds_cons, cons)] if conservative else []
     if status == "ok" and any(_open(sp, se, tolerance) for sp, se in searches):
         status = "test_limit"
     return GameResult(
         v_estimate=v_est,
+        v_reactive=v_rea,
         v_conservative=v_cons,
         resolution=grid.resolution,
-        seconds=time.perf_counter() - start + (grid.seconds if grid is not None else 0.0),
+        seconds=time.perf_counter() - start + (grid.seconds if prebuilt else 0.0),
         status=status,
         estimate_bracket=(_bracket_lo(speeds_est, est.lo), v_est),
+        reactive_bracket=(_bracket_lo(speeds_est, rea.lo), v_rea),
         conservative_bracket=(_bracket_lo(speeds_cons, cons.lo), v_cons),
         n_cells=grid.n_cells,
         n_samples=grid.n_samples,
@@ -540,7 +669,8 @@ def game_convergence(
     intruder_reach
         m at the coarsest level.
     **options
-        Passed to :func:`game_speed`.
+        Passed to :func:`game_speed` (grid options such as ``reach_levels``,
+        ``grade_reflex``, ``substeps``, ``refine`` included).
 
     Returns
     -------
