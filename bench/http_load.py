@@ -3,9 +3,27 @@
 /track requests per second and p50/p99 latency at 1, 8 and 32 connections on one uvicorn
 worker, for a 40- and a 200-vertex plan (from ../shared/polygons when present, else
 generated combs); /plan throughput with 2 planning workers. Load comes from ``wrk``
-(Debian package) when installed, else from an asyncio httpx generator.
+(Debian package) when installed, else from an asyncio httpx generator. The /track load
+is a recorded trajectory: ``STEPS`` consecutive valid steps of an intruder moving at
+speed 1 (:func:`record_steps`), cycled, so every request computes a real step (a repeated
+single body would keep the intruder still and hit the per-step caches).
 
-Usage: ``python bench/http_load.py [--duration 5] [--plans 8]``
+Pinning (``--pin``, default ``both``: every /track row is run unpinned and pinned). On a
+small machine the load generator and the one uvicorn worker compete for the same cores,
+so an unpinned run measures the kernel's scheduling of the two as much as the service:
+the worker is preempted by wrk (and wrk by the worker) at random, which lands in the
+p99. A pinned row moves every thread of the uvicorn process to the first CPU this script
+may use and runs wrk (one thread) under ``taskset`` on the second, so each has a core of
+its own; the planning worker processes are not pinned (they were started before and are
+idle during /track runs) and the /plan run is always unpinned. Neither setting isolates
+the run from other processes on a shared machine, and under foreign load pinning can
+hurt: a pinned server cannot move off a CPU another job is using (seen with two
+CPU-bound jobs of someone else running: 40-vertex plan, 32 connections, 3960 req/s
+unpinned against 2850 pinned). The 1-minute load average is printed with every row, and
+the server's CPU time per request (user + system, from /proc) is the number that depends
+least on the neighbours.
+
+Usage: ``python bench/http_load.py [--duration 5] [--plans 8] [--pin {both,on,off}]``
 """
 
 from __future__ import annotations
@@ -14,7 +32,9 @@ import argparse
 import asyncio
 import importlib.util
 import json
+import math
 import os
+import random
 import re
 import shutil
 import signal
@@ -30,6 +50,8 @@ import httpx
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "polygons"
+#: Recorded /track steps cycled by the load generator (record_steps).
+STEPS = 400
 #: Shared polygons per size, tried in order: the first that plans (refine disabled) is used.
 POLYGONS = {
     40: ["agplib_simplerand/randsimple-40-1.json"],
@@ -94,20 +116,60 @@ def start_tracking(
         else:
             reasons.append(f"{name}: no feasible start found")
             continue
-        body = json.dumps(
-            {"plan_id": plan_id, "intruder": intruder, "dt": 0.01, "state": start.json()["state"]}
-        )
-        check = client.post("/track", content=body, headers={"content-type": "application/json"})
-        if check.status_code != 200 or "state" not in check.json():
-            reasons.append(f"{name}: step body refused: {check.status_code} {check.text[:200]}")
+        bodies = record_steps(client, plan_id, poly, intruder, start.json()["state"])
+        if isinstance(bodies, str):
+            reasons.append(f"{name}: {bodies}")
             continue
         print(
             f"plan {name} ({len(poly)} v): {seconds:.1f} s, {len(doc['route']['vertices'])} "
-            f"route vertices; /track body {len(body)} bytes checked: 200",
+            f"route vertices; {len(bodies)} recorded /track steps, each answered 200",
             file=sys.stderr,
         )
-        return name, poly, body
+        return name, poly, bodies
     return polygons(n)[0][0], None, "; ".join(reasons)
+
+
+def record_steps(
+    client: httpx.Client,
+    plan_id: str,
+    polygon: list[list[float]],
+    intruder: list[float],
+    state: Any,
+    *,
+    steps: int = STEPS,
+    dt: float = 0.05,
+    seed: int = 1,
+) -> list[str] | str:
+    """Bodies of consecutive /track steps of a moving intruder (or why none).
+
+    Why: a load of one repeated body measures a step whose intruder never moves, so the
+    per-step geodesic lookups hit the context's caches; real traffic moves. The intruder
+    walks in straight lines at speed 1 (a new random heading when it would leave P);
+    body k carries the state the server returned for step k - 1, so every body is a
+    valid step, and wrk cycles through them (each is answered 200 when recorded).
+    """
+    import shapely
+
+    shape = shapely.Polygon(polygon)
+    rng = random.Random(seed)
+    x = [float(intruder[0]), float(intruder[1])]
+    heading = rng.uniform(0.0, 2.0 * math.pi)
+    bodies = []
+    for _ in range(steps):
+        for _try in range(64):
+            nxt = [x[0] + dt * math.cos(heading), x[1] + dt * math.sin(heading)]
+            if shape.covers(shapely.LineString([x, nxt])):
+                break
+            heading = rng.uniform(0.0, 2.0 * math.pi)
+        else:
+            nxt = x  # boxed in: stand still this step
+        body = json.dumps({"plan_id": plan_id, "intruder": nxt, "dt": dt, "state": state})
+        r = client.post("/track", content=body, headers={"content-type": "application/json"})
+        if r.status_code != 200 or "state" not in r.json():
+            return f"step {len(bodies)} refused: {r.status_code} {r.text[:200]}"
+        bodies.append(body)
+        state, x = r.json()["state"], nxt
+    return bodies
 
 
 def free_port() -> int:
@@ -158,6 +220,16 @@ class Server:
             return None
         fields = text[text.rindex(")") + 2 :].split()
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+    def pin(self, cpus: set[int]) -> None:
+        """Set the CPU affinity of every thread of the uvicorn process (Linux).
+
+        Per thread id (``/proc/PID/task``), as ``taskset -a -p`` does: the affinity of a
+        process is that of its threads, and threads created later (the thread pool)
+        inherit the main thread's.
+        """
+        for tid in os.listdir(f"/proc/{self.proc.pid}/task"):
+            os.sched_setaffinity(int(tid), cpus)
 
     def stop(self) -> None:
         os.killpg(self.proc.pid, signal.SIGTERM)
@@ -222,19 +294,44 @@ def parse_wrk(out: str) -> dict[str, Any]:
     }
 
 
-def wrk_run(url: str, body: str, connections: int, duration: float) -> dict[str, Any]:
-    """req/s, p50, p99 (ms) and error counts from ``wrk --latency`` with a POST body."""
+def pin_cpus() -> tuple[int, int] | None:
+    """(server CPU, load-generator CPU): the first two this process may run on, or None
+    when there are fewer than two or ``taskset`` is missing (no pinned rows then)."""
+    allowed = sorted(os.sched_getaffinity(0))
+    if len(allowed) < 2 or shutil.which("taskset") is None:
+        return None
+    return allowed[0], allowed[1]
+
+
+def wrk_run(
+    url: str, bodies: list[str], connections: int, duration: float, cpu: int | None = None
+) -> dict[str, Any]:
+    """req/s, p50, p99 (ms) and error counts from ``wrk --latency``, POSTing ``bodies``
+    in turn (a Lua ``request`` function cycles through them, per wrk thread).
+
+    ``cpu``: run wrk (with one thread) under ``taskset -c cpu``.
+    """
     with tempfile.NamedTemporaryFile("w", suffix=".lua", delete=False) as script:
+        script.write("bodies = {\n")
+        for body in bodies:
+            script.write(f"  {json.dumps(body)},\n")  # JSON string escapes are Lua's too
         script.write(
-            'wrk.method = "POST"\n'
-            'wrk.headers["Content-Type"] = "application/json"\n'
-            f"wrk.body = {json.dumps(body)}\n"
+            "}\n"
+            "counter = 0\n"
+            'headers = {["Content-Type"] = "application/json"}\n'
+            "request = function()\n"
+            "  counter = counter + 1\n"
+            '  return wrk.format("POST", nil, headers, bodies[(counter % #bodies) + 1])\n'
+            "end\n"
         )
     try:
+        threads = 1 if cpu is not None else min(connections, WRK_THREADS)
+        prefix = [] if cpu is None else ["taskset", "-c", str(cpu)]
         done = subprocess.run(
             [
+                *prefix,
                 "wrk",
-                f"-t{min(connections, WRK_THREADS)}",
+                f"-t{threads}",
                 f"-c{connections}",
                 f"-d{duration:g}s",
                 "--latency",
@@ -253,7 +350,9 @@ def wrk_run(url: str, body: str, connections: int, duration: float) -> dict[str,
     return parse_wrk(done.stdout)
 
 
-async def _httpx_run(url: str, body: str, connections: int, duration: float) -> dict[str, Any]:
+async def _httpx_run(
+    url: str, bodies: list[str], connections: int, duration: float
+) -> dict[str, Any]:
     latencies: list[float] = []
     non2xx = 0
     socket_errors = 0
@@ -261,9 +360,12 @@ async def _httpx_run(url: str, body: str, connections: int, duration: float) -> 
     async with httpx.AsyncClient(limits=limits, timeout=30) as client:
         stop = time.perf_counter() + duration
 
-        async def loop() -> None:
+        async def loop(offset: int) -> None:
             nonlocal non2xx, socket_errors
+            k = offset
             while time.perf_counter() < stop:
+                body = bodies[k % len(bodies)]
+                k += 1
                 t0 = time.perf_counter()
                 try:
                     r = await client.post(
@@ -276,7 +378,7 @@ async def _httpx_run(url: str, body: str, connections: int, duration: float) -> 
                 non2xx += not 200 <= r.status_code < 400
 
         t0 = time.perf_counter()
-        await asyncio.gather(*(loop() for _ in range(connections)))
+        await asyncio.gather(*(loop(i) for i in range(connections)))
         elapsed = time.perf_counter() - t0
     latencies.sort()
 
@@ -296,17 +398,20 @@ async def _httpx_run(url: str, body: str, connections: int, duration: float) -> 
     }
 
 
-def load(url: str, body: str, connections: int, duration: float) -> dict[str, Any]:
+def load(
+    url: str, bodies: list[str], connections: int, duration: float, cpu: int | None = None
+) -> dict[str, Any]:
+    """One /track run; ``cpu`` pins wrk (the httpx generator is never pinned)."""
     if shutil.which("wrk"):
-        return wrk_run(url, body, connections, duration)
-    return asyncio.run(_httpx_run(url, body, connections, duration))
+        return wrk_run(url, bodies, connections, duration, cpu)
+    return asyncio.run(_httpx_run(url, bodies, connections, duration))
 
 
 def _fmt_ms(value: float | None) -> str:
     return "n/a" if value is None else f"{value:.2f}"
 
 
-def track_row(label: str, connections: int, r: dict[str, Any]) -> str:
+def track_row(label: str, pinned: str, connections: int, r: dict[str, Any]) -> str:
     """A table row; a run with any failed request is marked as such, not shown as fast."""
     if r["errors"] or not r["requests"]:
         throughput = (
@@ -318,8 +423,8 @@ def track_row(label: str, connections: int, r: dict[str, Any]) -> str:
     cpu = r.get("cpu_us")
     cpu_text = "n/a" if cpu is None else f"{cpu:.0f} us ({1e6 / cpu:.0f} req/s per core)"
     return (
-        f"| /track | {label} | {connections} | {throughput} | {_fmt_ms(r['p50'])} "
-        f"| {_fmt_ms(r['p99'])} | {cpu_text} | {r['errors']} |"
+        f"| /track | {label} | {pinned} | {connections} | {throughput} | {_fmt_ms(r['p50'])} "
+        f"| {_fmt_ms(r['p99'])} | {cpu_text} | {r['errors']} | {r['load']:.2f} |"
     )
 
 
@@ -350,7 +455,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=5.0, help="seconds per /track run")
     parser.add_argument("--plans", type=int, default=8, help="plans for the /plan run")
+    parser.add_argument(
+        "--pin",
+        choices=("both", "on", "off"),
+        default="both",
+        help="/track rows with the server and wrk on CPUs of their own (module docstring)",
+    )
     args = parser.parse_args()
+    cpus = pin_cpus()
+    modes = {"both": [False, True], "on": [True], "off": [False]}[args.pin]
+    if cpus is None or not shutil.which("wrk"):
+        modes = [False]  # nothing to pin to (one CPU, no taskset or no wrk)
     tool = "wrk" if shutil.which("wrk") else "httpx-asyncio"
     tracking = importlib.util.find_spec("proute.tracking") is not None
     load_before = os.getloadavg()[0]
@@ -360,19 +475,35 @@ def main() -> None:
         with httpx.Client(base_url=server.url, timeout=600) as client:
             if tracking:
                 for n in (40, 200):
-                    name, poly, body = start_tracking(client, n)
+                    name, poly, bodies = start_tracking(client, n)
                     if poly is None:
-                        rows.append(f"| /track | {name} | - | failed: {body} | | | | |")
+                        rows.append(f"| /track | {name} | - | - | failed: {bodies} | | | | | |")
                         continue
                     for connections in (1, 8, 32):
-                        cpu0 = server.cpu_seconds()
-                        r = load(f"{server.url}/track", body, connections, args.duration)
-                        cpu1 = server.cpu_seconds()
-                        if cpu0 is not None and cpu1 is not None and r["requests"]:
-                            r["cpu_us"] = 1e6 * (cpu1 - cpu0) / r["requests"]
-                        rows.append(track_row(f"{name} ({len(poly)} v)", connections, r))
+                        for pinned in modes:
+                            wrk_cpu = None
+                            if pinned and cpus is not None:
+                                server.pin({cpus[0]})
+                                wrk_cpu = cpus[1]
+                            cpu0 = server.cpu_seconds()
+                            r = load(
+                                f"{server.url}/track", bodies, connections, args.duration, wrk_cpu
+                            )
+                            cpu1 = server.cpu_seconds()
+                            r["load"] = os.getloadavg()[0]
+                            if pinned:
+                                server.pin(set(os.sched_getaffinity(0)))
+                            if cpu0 is not None and cpu1 is not None and r["requests"]:
+                                r["cpu_us"] = 1e6 * (cpu1 - cpu0) / r["requests"]
+                            where = (
+                                f"server cpu {cpus[0]}, wrk cpu {wrk_cpu}"
+                                if pinned and cpus is not None
+                                else "no"
+                            )
+                            label = f"{name} ({len(poly)} v)"
+                            rows.append(track_row(label, where, connections, r))
             else:
-                rows.append("| /track | - | - | skipped: proute.tracking missing | | | | |")
+                rows.append("| /track | - | - | - | skipped: proute.tracking missing | | | | | |")
             name, poly = polygons(40)[0]
             result = plan_throughput(server.url, poly, args.plans, concurrency=4)
             ok = sum(s == 201 for s in result["statuses"])
@@ -383,8 +514,8 @@ def main() -> None:
                 else f"{ok / result['seconds']:.2f} plans/s ({ok} in {result['seconds']:.1f} s)"
             )
             rows.append(
-                f"| /plan (2 workers) | {name} ({len(poly)} v) | 4 "
-                f"| {throughput} | | | | {failed} |"
+                f"| /plan (2 workers) | {name} ({len(poly)} v) | no | 4 "
+                f"| {throughput} | | | | {failed} | {os.getloadavg()[0]:.2f} |"
             )
     finally:
         server.stop()
@@ -393,10 +524,10 @@ def main() -> None:
         f"1-min load average {load_before:.2f} before, {os.getloadavg()[0]:.2f} after"
     )
     print(
-        "| endpoint | polygon | connections | throughput | p50 ms | p99 ms "
-        "| server CPU per request | errors |"
+        "| endpoint | polygon | pinned | connections | throughput | p50 ms | p99 ms "
+        "| server CPU per request | errors | load avg |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
 
 

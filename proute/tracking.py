@@ -189,6 +189,10 @@ _POCKETS_MEMO = 4096
 _STATE_KEYS = frozenset({"version", "fingerprint", "edge", "t", "intruder", "active", "step"})
 
 
+#: One pair's row of :attr:`TrackingContext._urgent_rows`.
+_UrgentRow = tuple[tuple[tuple[int, int, tuple[int, ...]], ...], float, float]
+
+
 # ------------------------------------------------------------------------ context
 @dataclass(frozen=True, eq=False)
 class PairPath:
@@ -277,6 +281,10 @@ class TrackingContext:
     _edge_coordinates: dict[int, tuple[IntArray, FloatArray, FloatArray]] = field(
         init=False, repr=False
     )
+    # Per-pair constants of the loop form of the urgent rule (_choose_urgent_loop), as
+    # plain Python values: ((end, the single pocket id or -1, region ids) for both ends,
+    # a_i, L - a_j).
+    _urgent_rows: tuple[_UrgentRow, ...] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self._edge_ends = tuple((int(a), int(b)) for a, b in self.route.edges.tolist())
@@ -293,6 +301,19 @@ class TrackingContext:
         self._core_j = np.array([pair.cores[1] for pair in self.pairs], dtype=float)
         self._pair_length = np.array([pair.length for pair in self.pairs], dtype=float)
         self._edge_coordinates = {}
+        # `pair.length - a_j` is evaluated left to right in the reference form too, so the
+        # precomputed difference is the same float
+        self._urgent_rows = tuple(
+            (
+                tuple(
+                    (end, region[0] if len(region) == 1 else -1, region)
+                    for end, region in enumerate(pair.regions)
+                ),
+                float(pair.cores[0]),
+                float(pair.length - pair.cores[1]),
+            )
+            for pair in self.pairs
+        )
 
     def edge_coordinates(self, edge: int) -> tuple[IntArray, FloatArray, FloatArray]:
         """Pairs through the interior of ``edge``: (pair ids, cum at the edge's first end,
@@ -1158,7 +1179,7 @@ def track_step(
         left = budget - moved
         move = min(abs(gap), left) if math.isfinite(left) else abs(gap)
         s_new = s_guard + math.copysign(move, gap)
-        crossing = _first_vertex_between(pair.cum, s_guard, s_new, eps)
+        crossing = _first_vertex_between(ctx._cums[q], s_guard, s_new, eps)
         if crossing is not None:
             move = abs(crossing - s_guard)
             s_new = crossing
@@ -1201,16 +1222,25 @@ def _target_coordinate(ctx: TrackingContext, q: int, end: int, d_end: float) -> 
     return float(max(length - a_j - reach, min(a_i, length - a_j), 0.0))
 
 
-def _first_vertex_between(cum: FloatArray, s_from: float, s_to: float, eps: float) -> float | None:
-    """The first interior path vertex strictly passed when moving from s_from to s_to."""
+def _first_vertex_between(
+    cum: Sequence[float], s_from: float, s_to: float, eps: float
+) -> float | None:
+    """The first interior path vertex strictly passed when moving from s_from to s_to.
+
+    A Python loop over ``cum`` (an array or :attr:`TrackingContext._cums`' floats): a
+    pair path has a handful of vertices, for which numpy's masks cost more than the
+    comparisons (performance only; the same comparisons and the same min / max).
+    """
     if abs(s_to - s_from) <= eps:
         return None
     inner = cum[1:-1]
     if s_to > s_from:
-        hit = inner[(inner > s_from + eps) & (inner < s_to - eps)]
-        return float(hit.min()) if hit.size else None
-    hit = inner[(inner < s_from - eps) & (inner > s_to + eps)]
-    return float(hit.max()) if hit.size else None
+        lo, hi = s_from + eps, s_to - eps
+        hits = [c for c in inner if c > lo and c < hi]
+        return float(min(hits)) if hits else None
+    lo, hi = s_to + eps, s_from - eps
+    hits = [c for c in inner if c < hi and c > lo]
+    return float(max(hits)) if hits else None
 
 
 def _candidate_pairs(ctx: TrackingContext, edge: int | None, t: float) -> tuple[int, ...]:
@@ -1258,10 +1288,14 @@ def _choose(
 
 
 #: Below this many candidate pairs the loop form of the urgent rule is faster (numpy's
-#: per-call overhead); above it the vectorised form is (measured: a 40-vertex plan's
-#: /track request cost 380 us with the loop and 500 us vectorised; a 200-vertex plan's
-#: 1480 us with the loop and 650 us vectorised).
-VECTORISE_FROM = 64
+#: per-call overhead); above it the vectorised form is (measured with the reference loop:
+#: a 40-vertex plan's /track request cost 380 us with the loop and 500 us vectorised; a
+#: 200-vertex plan's 1480 us with the loop and 650 us vectorised). With the inlined loop
+#: (_choose_urgent_loop) the crossover moved up: median selection time on the plans of
+#: tests/data/tracking_losses.json, 16-32 candidates 16 us loop / 41 us vectorised, 48-64
+#: 37 / 49 us, 64-96 49 / 58 us (no larger sets there; ~0.6 us per candidate for the
+#: loop against ~40 us + 0.2 us per candidate vectorised puts the crossover near 100).
+VECTORISE_FROM = 96
 
 
 def _choose_urgent(
@@ -1280,8 +1314,96 @@ def _choose_urgent(
     the same choice (a test checks it); the faster one for the candidate count is used.
     """
     if len(candidates) < VECTORISE_FROM:
-        return _choose_urgent_reference(ctx, candidates, x_prev, x_new, edge, t)
+        return _choose_urgent_loop(ctx, candidates, x_prev, x_new, edge, t)
     return _choose_urgent_vectorised(ctx, candidates, x_prev, x_new, edge, t)
+
+
+def _choose_urgent_loop(
+    ctx: TrackingContext,
+    candidates: Sequence[int],
+    x_prev: FloatArray,
+    x_new: FloatArray,
+    edge: int | None,
+    t: float,
+) -> tuple[int, int] | None:
+    """:func:`_choose_urgent_reference` with its per-candidate work inlined.
+
+    The same IEEE operations on the same values, so the same choice (a test checks it):
+    region distances are read from ``tolist()`` copies (Python floats equal to the
+    array's), the pair constants from ``ctx._urgent_rows``, the path coordinate is
+    :func:`_path_coordinate`'s expression, ``0.0 if 0.0 > gap else gap`` is
+    ``max(gap, 0.0)`` (NaN and -0.0 included), and the key tuple ``(slack, approach,
+    q, end)`` is compared element by element the way tuple ``<`` does (first element
+    that is not ``==`` decides), so the approach is only computed on a slack tie or for a
+    new best. Why: a 40-vertex plan's step has ~30 candidates, and the reference form's
+    four ``region_distance`` calls, ``_path_coordinate`` call, tuple and attribute reads
+    per candidate were ~60% of the step (profile of POST /track, issue 6).
+    """
+    if not candidates:
+        return None
+    wanted = ctx.pockets_of(candidates)
+    d_prev = ctx.pocket_distances(x_prev, wanted).tolist()
+    d_new = ctx.pocket_distances(x_new, wanted).tolist()
+    eps = ctx.env.eps
+    rho = ctx.rho
+    inf = math.inf
+    isinf = math.isinf
+    rows = ctx._urgent_rows
+    cums = ctx._cums
+    path_index = ctx.path_index
+    a = b = -1
+    length = 0.0
+    if edge is not None:
+        a, b = ctx._edge_ends[edge]
+        length = ctx._edge_lengths[edge]
+    found = False
+    best_slack = best_approach = 0.0
+    best_q = best_end = -1
+    for q in candidates:
+        ends, a_i, far = rows[q]
+        if edge is None:
+            s_guard = 0.0
+        else:  # _path_coordinate, inlined
+            position = path_index[q]
+            ka, kb = position.get(a), position.get(b)
+            if ka is not None and kb is not None:
+                s_guard = float(cums[q][ka] + (t if kb > ka else -t) * length)
+            elif ka is not None:
+                s_guard = cums[q][ka]
+            elif kb is not None:
+                s_guard = cums[q][kb]
+            else:  # not reachable: candidates pass through the guard's position
+                s_guard = _path_coordinate(ctx, q, edge, t)
+        for end, single, ids in ends:
+            # region_distance, inlined: one pocket (the common case), several, or none
+            if single >= 0:
+                after = d_new[single]
+            else:
+                after = min((d_new[m] for m in ids), default=inf)
+            if isinf(after):
+                continue  # the empty end of a one-ended pair
+            reach = 0.0 if after <= eps else rho * after
+            gap = s_guard - a_i if end == 0 else far - s_guard
+            slack = reach - (0.0 if 0.0 > gap else gap)
+            if found and slack != best_slack and not slack < best_slack:
+                continue  # the common case: decided by the slack, not better
+            if single >= 0:
+                before = d_prev[single]
+            else:
+                before = min((d_prev[m] for m in ids), default=inf)
+            approach = after - before
+            if found and slack == best_slack:  # a tie: the rest of the tuple decides
+                if approach != best_approach:
+                    if not approach < best_approach:
+                        continue
+                elif q != best_q:
+                    if not q < best_q:
+                        continue
+                elif not end < best_end:
+                    continue
+            found = True
+            best_slack, best_approach, best_q, best_end = slack, approach, q, end
+    return (best_q, best_end) if found else None
 
 
 def _choose_urgent_vectorised(

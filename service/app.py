@@ -97,7 +97,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(plans.router)
     app.include_router(track.router)
     app.include_router(viewer.router)
-    # Outermost last: the request id wraps everything, including 413s.
+    # Outermost last: the request id wraps everything, including 413s; the lean /track
+    # path is innermost, so it runs inside the request id, access log and body limit.
+    app.add_middleware(track.LeanTrackMiddleware)
     app.add_middleware(BodyLimitMiddleware, limit=body_limit)
     app.add_middleware(RequestIdMiddleware)
 

@@ -11,6 +11,7 @@ import pytest
 from proute.tracking import (
     TrackingContext,
     _candidate_pairs,
+    _choose_urgent_loop,
     _choose_urgent_reference,
     _choose_urgent_vectorised,
 )
@@ -19,8 +20,13 @@ from tests.strategies import sample_points
 _PLANS = Path(__file__).parent / "data" / "tracking_losses.json"
 
 
+_FORMS = {"vectorised": _choose_urgent_vectorised, "loop": _choose_urgent_loop}
+
+
+@pytest.mark.parametrize("form", sorted(_FORMS))
 @pytest.mark.parametrize("name", sorted(json.loads(_PLANS.read_text())["plans"]))
-def test_vectorised_urgent_choice_matches_the_loop(name: str) -> None:
+def test_fast_urgent_choice_matches_the_reference(name: str, form: str) -> None:
+    choose = _FORMS[form]
     doc = json.loads(_PLANS.read_text())["plans"][name]
     ctx = TrackingContext.from_document(doc)
     rng = np.random.default_rng(0)
@@ -32,8 +38,13 @@ def test_vectorised_urgent_choice_matches_the_loop(name: str) -> None:
         # interior positions, the two ends (vertex candidates) and exact vertices
         t = float(rng.choice([rng.random(), 0.0, 1.0]))
         candidates = _candidate_pairs(ctx, edge, t)
-        got = _choose_urgent_vectorised(ctx, candidates, points[k], points[k + 1], edge, t)
+        got = choose(ctx, candidates, points[k], points[k + 1], edge, t)
         want = _choose_urgent_reference(ctx, candidates, points[k], points[k + 1], edge, t)
         assert got == want, (edge, t, points[k].tolist(), points[k + 1].tolist())
+        if k % 10 == 0:  # the edgeless-guard branch (edge None) too
+            none = _candidate_pairs(ctx, None, 0.0)
+            assert choose(ctx, none, points[k], points[k + 1], None, 0.0) == (
+                _choose_urgent_reference(ctx, none, points[k], points[k + 1], None, 0.0)
+            )
         checked += got is not None
     assert checked > 50  # the comparison saw real choices, not only empty candidate sets

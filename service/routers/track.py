@@ -25,10 +25,26 @@ order. Anything else -- another content type, a body that does not validate, an 
 body -- goes to FastAPI's own handler of the same route with the already-read body, so
 every validation error body is the one FastAPI produced before. Library errors raised
 on the lean path propagate to the same exception handlers (:mod:`service.errors`).
+
+In front of FastAPI's routing, :class:`LeanTrackMiddleware` (the innermost user
+middleware, so inside the request id, access log and body limit) answers the same lean
+requests without FastAPI's router, its per-route exception wrapper and exit stack, and
+Starlette's ``Request``/``Response`` objects: measured in-process (ASGI calls, no
+sockets) on a step of the 40-vertex benchmark plan, the whole app went from 228 to 156 us
+per request, and the server's CPU per request under wrk from ~390 to ~280 us together
+with the inlined urgent rule of :mod:`proute.tracking`. It only takes ``POST`` on the exact path
+``/track`` with no ``root_path`` and ``Content-Type: application/json``; everything else,
+and a lean request whose body does not validate (replayed with the already-read body),
+goes on to FastAPI unchanged, so routing, 405s, redirects and every error body stay
+FastAPI's. An exception of the lean path is answered by the handler FastAPI's exception
+middleware would pick for it (the app's handlers looked up along the exception's MRO,
+without the ``Exception``/500 handler, which Starlette runs outermost), or propagates as
+before when none applies.
 """
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable, Coroutine
 from typing import Annotated, Any
 
@@ -36,6 +52,10 @@ from fastapi import APIRouter, Depends, Request, Response
 from fastapi.routing import APIRoute
 from pydantic import ValidationError
 from pydantic_core import to_json
+from starlette.concurrency import run_in_threadpool
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.requests import ClientDisconnect
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from proute.errors import InvalidOption, InvalidState, NoFeasibleStart, OutsidePolygon
 from service.contexts import ContextCache, game_policy
@@ -45,7 +65,7 @@ from service.planning import finite
 from service.schemas import ErrorResponse, TrackRequest, TrackResponse
 from service.state import StateSigner
 
-__all__ = ["router"]
+__all__ = ["LeanTrackMiddleware", "router"]
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
     code: {"model": ErrorResponse} for code in (404, 409, 413, 422, 501)
@@ -122,6 +142,124 @@ class _LeanTrackRoute(APIRoute):
         return handler
 
 
+class LeanTrackMiddleware:
+    """Pure ASGI middleware: the lean path of POST /track before FastAPI's routing.
+
+    See the module docstring for what it takes and why; the answer is byte for byte
+    the one :class:`_LeanTrackRoute` gives (the same ``_track`` and ``to_json``, and the
+    headers Starlette's ``Response`` writes: ``content-length`` then ``content-type``).
+
+    Parameters
+    ----------
+    app
+        The wrapped ASGI app (FastAPI's exception middleware and router).
+    """
+
+    def __init__(self, app: ASGIApp) -> None:
+        self.app = app
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if (
+            scope["type"] != "http"
+            or scope["path"] != "/track"
+            or scope["method"] != "POST"
+            or scope.get("root_path")
+        ):
+            await self.app(scope, receive, send)
+            return
+        content_type = None
+        for name, value in scope["headers"]:
+            if name == b"content-type":
+                content_type = value
+                break
+        if content_type != b"application/json":
+            await self.app(scope, receive, send)
+            return
+        raw = await _read_body(receive)
+        try:
+            body = TrackRequest.model_validate_json(raw)
+        except ValidationError:
+            # FastAPI's own 422 body, from the same bytes
+            await self.app(scope, _replay(raw, receive), send)
+            return
+        state = scope["app"].state
+        try:
+            out = await _track(body, state.cache, state.signer)
+        except Exception as exc:
+            if not await _handle(scope, receive, send, exc):
+                raise
+            return
+        payload = to_json(out, inf_nan_mode="null")
+        await send(
+            {
+                "type": "http.response.start",
+                "status": 200,
+                "headers": [
+                    (b"content-length", str(len(payload)).encode("latin-1")),
+                    (b"content-type", b"application/json"),
+                ],
+            }
+        )
+        await send({"type": "http.response.body", "body": payload})
+
+
+async def _read_body(receive: Receive) -> bytes:
+    """The whole request body, as Starlette's ``Request.body`` reads it."""
+    chunks: list[bytes] = []
+    while True:
+        message = await receive()
+        if message["type"] == "http.request":
+            chunk = message.get("body", b"")
+            if chunk:
+                chunks.append(chunk)
+            if not message.get("more_body", False):
+                return b"".join(chunks)
+        elif message["type"] == "http.disconnect":
+            raise ClientDisconnect()
+
+
+def _replay(raw: bytes, receive: Receive) -> Receive:
+    """A ``receive`` that gives the already-read body once, then the server's."""
+    sent = False
+
+    async def replay() -> Message:
+        nonlocal sent
+        if sent:
+            return await receive()
+        sent = True
+        return {"type": "http.request", "body": raw, "more_body": False}
+
+    return replay
+
+
+async def _handle(scope: Scope, receive: Receive, send: Send, exc: Exception) -> bool:
+    """Answer ``exc`` as Starlette's ``ExceptionMiddleware`` would; False when it would not.
+
+    Its handlers are the app's exception handlers without the ``500``/``Exception`` one
+    (Starlette gives that one to ``ServerErrorMiddleware``, outermost), by status code
+    for an ``HTTPException``, else the first class of the exception's MRO.
+    """
+    handlers = scope["app"].exception_handlers
+    handler = None
+    if isinstance(exc, StarletteHTTPException):
+        handler = handlers.get(exc.status_code) if exc.status_code != 500 else None
+    if handler is None:
+        for cls in type(exc).__mro__:
+            if cls is not Exception and cls in handlers:
+                handler = handlers[cls]
+                break
+    if handler is None:
+        return False
+    request = Request(scope, receive, send)
+    if inspect.iscoroutinefunction(handler):
+        response = await handler(request, exc)
+    else:
+        response = await run_in_threadpool(handler, request, exc)
+    if response is not None:
+        await response(scope, receive, send)
+    return True
+
+
 router = APIRouter(tags=["track"], route_class=_LeanTrackRoute)
 
 
@@ -172,16 +310,25 @@ async def _track_game(
         try:
             state = policy.initial_state(x)
         except InvalidState as exc:
+            hint = ""
+            if policy.speed_factor > 1.0 + 1e-9:
+                # dt does not divide the game's step: decisions come every k dt < T, so
+                # the guard covers less per decision than the grid's speed assumed
+                hint = (
+                    f"; at dt {body.dt:g} the game's step is not a multiple of dt, so the "
+                    f"guard needs {policy.speed_factor:.6g} x the plan's game speed (or a "
+                    f"dt dividing tau = {policy.grid.tau:.6g})"
+                )
             raise NoFeasibleStart(
                 f"no safe guard sample of the game policy for this intruder start "
-                f"(guard_speed {speed:g}, dt {body.dt:g}): {exc.message}",
+                f"(guard_speed {speed:g}, dt {body.dt:g}): {exc.message}{hint}",
                 constraint="game_safe_set",
             ) from None
     else:
         state, move = policy.advance(library_state, x)
     guard = policy.position(state)
     path = state["path"]
-    total = float(policy.grid.distances[path[0], path[-1]])
+    total = policy.walk_length(path)
     target = policy.grid.samples[path[-1]]
     out = {
         "guard": [float(guard[0]), float(guard[1])],

@@ -9,8 +9,8 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
+from collections.abc import AsyncIterator, Iterator
+from contextlib import asynccontextmanager, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -142,3 +142,16 @@ def percentile(values: list[float], q: float) -> float:
     ordered = sorted(values)
     rank = max(0, min(len(ordered) - 1, round(q / 100 * len(ordered) + 0.5) - 1))
     return ordered[rank]
+
+
+@asynccontextmanager
+async def asgi_client(root_path: str = "") -> AsyncIterator[httpx.AsyncClient]:
+    """An in-process client of a fresh app (memory store, one worker), lifespan run."""
+    from service.app import create_app
+    from service.settings import Settings
+
+    app = create_app(Settings(store_url="memory://", workers=1))
+    async with app.router.lifespan_context(app):
+        transport = httpx.ASGITransport(app=app, root_path=root_path)
+        async with httpx.AsyncClient(transport=transport, base_url="http://test") as client:
+            yield client

@@ -88,3 +88,14 @@ def test_start_without_safe_sample_is_409(client: httpx.Client) -> None:
     r = _track(client, plan_id=doc["plan_id"], intruder=[0.5, 0.5], guard_speed=1e-3)
     assert r.status_code == 409, r.text
     assert r.json()["detail"]["code"] == "no_feasible_start"
+
+
+def test_intruder_jump_is_refused(client: httpx.Client, l_plan: dict) -> None:
+    pid = l_plan["plan_id"]
+    start = _track(client, plan_id=pid, intruder=[2.0, 9.0], guard_speed=1.0, dt=0.1).json()
+    # 1.0 in one step of dt = 0.1 at v_I = 1: ten times what the intruder can run
+    r = _track(
+        client, plan_id=pid, intruder=[2.0, 8.0], guard_speed=1.0, dt=0.1, state=start["state"]
+    )
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"]["code"] == "impossible_motion"

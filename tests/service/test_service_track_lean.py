@@ -12,10 +12,9 @@ import asyncio
 import json
 from typing import Any
 
-import httpx
 import pytest
 from pydantic_core import to_json
-from svc_helpers import L_SHAPE
+from svc_helpers import L_SHAPE, asgi_client
 
 import service.routers.track as track_module
 from service.app import create_app
@@ -72,64 +71,58 @@ def test_lean_path_answers_like_fastapi_handler(monkeypatch: pytest.MonkeyPatch)
     monkeypatch.setattr(track_module, "to_json", counting_to_json)
 
     async def scenario() -> None:
-        app = create_app(Settings(store_url="memory://", workers=1))
-        async with app.router.lifespan_context(app):
-            transport = httpx.ASGITransport(app=app)
-            async with httpx.AsyncClient(transport=transport, base_url="http://test") as c:
-                plans = []
-                for seed in (1, 2):
-                    created = await c.post("/plan", json={"polygon": L_SHAPE, "seed": seed})
-                    assert created.status_code == 201, created.text
-                    plans.append(created.json()["plan_id"])
-                start = await c.post("/track", json={"plan_id": plans[0], "intruder": [1.0, 1.0]})
-                assert start.status_code == 200, start.text
-                state = start.json()["state"]
-                statuses = {}
-                for name, body in _bodies(plans[0], state, plans[1]):
-                    before = len(lean_answers)
-                    lean = await c.post("/track", content=body, headers=LEAN)
-                    took_lean_path = len(lean_answers) > before
-                    framework = await c.post("/track", content=body, headers=FRAMEWORK)
-                    assert len(lean_answers) == before + took_lean_path  # not the framework's
-                    assert took_lean_path == (lean.status_code == 200), name
-                    assert lean.status_code == framework.status_code, (name, lean.text)
-                    assert lean.content == framework.content, name
-                    assert lean.headers["content-type"] == framework.headers["content-type"]
-                    assert lean.status_code < 500, (name, lean.text)
-                    statuses[name] = lean.status_code
-                assert statuses["step"] == statuses["start"] == 200
-                assert statuses["duplicate_key_last_wins"] == 200
-                assert statuses["not_json"] == statuses["nan"] == statuses["extra_field"] == 422
-                assert statuses["unknown_plan"] == 404
-                # a step carries its state: the next step through the lean path works too
-                step = json.loads(_bodies(plans[0], state, plans[1])[1][1])
-                for _ in range(5):
-                    r = await c.post("/track", content=json.dumps(step), headers=LEAN)
-                    assert r.status_code == 200, r.text
-                    step["state"] = r.json()["state"]
+        async with asgi_client() as c:
+            plans = []
+            for seed in (1, 2):
+                created = await c.post("/plan", json={"polygon": L_SHAPE, "seed": seed})
+                assert created.status_code == 201, created.text
+                plans.append(created.json()["plan_id"])
+            start = await c.post("/track", json={"plan_id": plans[0], "intruder": [1.0, 1.0]})
+            assert start.status_code == 200, start.text
+            state = start.json()["state"]
+            statuses = {}
+            for name, body in _bodies(plans[0], state, plans[1]):
+                before = len(lean_answers)
+                lean = await c.post("/track", content=body, headers=LEAN)
+                took_lean_path = len(lean_answers) > before
+                framework = await c.post("/track", content=body, headers=FRAMEWORK)
+                assert len(lean_answers) == before + took_lean_path  # not the framework's
+                assert took_lean_path == (lean.status_code == 200), name
+                assert lean.status_code == framework.status_code, (name, lean.text)
+                assert lean.content == framework.content, name
+                assert lean.headers["content-type"] == framework.headers["content-type"]
+                assert lean.status_code < 500, (name, lean.text)
+                statuses[name] = lean.status_code
+            assert statuses["step"] == statuses["start"] == 200
+            assert statuses["duplicate_key_last_wins"] == 200
+            assert statuses["not_json"] == statuses["nan"] == statuses["extra_field"] == 422
+            assert statuses["unknown_plan"] == 404
+            # a step carries its state: the next step through the lean path works too
+            step = json.loads(_bodies(plans[0], state, plans[1])[1][1])
+            for _ in range(5):
+                r = await c.post("/track", content=json.dumps(step), headers=LEAN)
+                assert r.status_code == 200, r.text
+                step["state"] = r.json()["state"]
 
     asyncio.run(scenario())
 
 
 def test_non_ascii_state_token_is_a_422_not_a_500() -> None:
     async def scenario() -> None:
-        app = create_app(Settings(store_url="memory://", workers=1))
-        async with app.router.lifespan_context(app):
-            transport = httpx.ASGITransport(app=app)
-            async with httpx.AsyncClient(transport=transport, base_url="http://test") as c:
-                created = await c.post("/plan", json={"polygon": L_SHAPE, "seed": 1})
-                plan_id = created.json()["plan_id"]
-                for token in ("é.abc", "abc.é"):
-                    r = await c.post(
-                        "/track",
-                        json={
-                            "plan_id": plan_id,
-                            "intruder": [1.0, 1.0],
-                            "state": {"v": 1, "token": token},
-                        },
-                    )
-                    assert r.status_code == 422, r.text
-                    assert r.json()["detail"]["code"] == "invalid_state"
+        async with asgi_client() as c:
+            created = await c.post("/plan", json={"polygon": L_SHAPE, "seed": 1})
+            plan_id = created.json()["plan_id"]
+            for token in ("é.abc", "abc.é"):
+                r = await c.post(
+                    "/track",
+                    json={
+                        "plan_id": plan_id,
+                        "intruder": [1.0, 1.0],
+                        "state": {"v": 1, "token": token},
+                    },
+                )
+                assert r.status_code == 422, r.text
+                assert r.json()["detail"]["code"] == "invalid_state"
 
     asyncio.run(scenario())
 
