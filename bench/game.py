@@ -36,7 +36,7 @@ POLYGONS = ROOT / ".." / "shared" / "polygons"
 #: The graded grid of table 1 (build_grid options).
 GRADED = {"reach_levels": (1.0, 0.5, 0.25), "grade_reflex": 2, "refine": 2}
 #: rooms_corridor schedule of table 3: (h, m, substeps).
-CORRIDOR_SCHEDULE = [(0.4, 2, 1), (0.2, 2, 1), (0.2, 2, 4), (0.1, 4, 1), (0.1, 4, 4), (0.05, 4, 4)]
+CORRIDOR_SCHEDULE = [(0.4, 2, 1), (0.2, 2, 1), (0.2, 2, 4), (0.1, 4, 1), (0.1, 4, 4), (0.05, 4, 1)]
 
 
 def _fmt(v: float) -> str:
@@ -190,7 +190,12 @@ def table_convergence(args: argparse.Namespace, rows: list[tuple]) -> None:
     route = Route(np.array([[4.0, 2.0], [8.0, 2.0]]), np.array([[0, 1]]))
     for h, m, k in CORRIDOR_SCHEDULE:
         r = game_speed(
-            env, route, resolution=h, intruder_reach=m, substeps=k, time_limit_s=args.time_limit
+            env,
+            route,
+            resolution=h,
+            intruder_reach=m,
+            substeps=k,
+            time_limit_s=args.convergence_time_limit,
         )
         print(_conv_row("rooms_corridor (route y=2)", r, k))
         sys.stdout.flush()
@@ -202,7 +207,7 @@ def table_convergence(args: argparse.Namespace, rows: list[tuple]) -> None:
             p.route,
             resolution=p.env.diam / 20,
             levels=3,
-            time_limit_s=args.time_limit,
+            time_limit_s=args.convergence_time_limit,
             **GRADED,
         )
         for r in levels:
@@ -218,6 +223,9 @@ def main() -> None:
     parser.add_argument("--time-limit", type=float, default=60.0)
     parser.add_argument("--convergence", type=int, default=3, help="shared polygons, table 3")
     parser.add_argument("--graded", type=int, default=30, help="graded bounds in table 1")
+    parser.add_argument(
+        "--convergence-time-limit", type=float, default=300.0, help="per game, table 3"
+    )
     parser.add_argument("--steps", type=int, default=2000, help="simulation steps, table 2")
     parser.add_argument("--skip", default="", help="tables to skip, e.g. '2,3'")
     args = parser.parse_args()

@@ -644,7 +644,7 @@ def _simulate_game(
         state, move = policy.advance(state, x_new)
         times[k] = (time.perf_counter_ns() - t0) / 1e3
         new_guard = policy.position(state)
-        moved = float(state["travelled"]) - (0.0 if move is not None else before)
+        moved = float(state["travelled"]) - (move.carried if move is not None else before)
         max_speed = max(max_speed, moved / dt)
         euclid = float(np.hypot(*(new_guard - guard)))
         if max(moved, euclid) > cap * dt * (1 + 1e-9) + tol:

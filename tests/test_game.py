@@ -373,3 +373,26 @@ def test_policy_refuses_an_intruder_jump(corridor_game: tuple) -> None:
         policy.advance(state, [4.7, 2.0])  # 0.16 in one step
     assert caught.value.code == "impossible_motion"
     assert state["intruder"] == [4.54, 2.0]  # the refused step changed nothing
+
+
+@pytest.mark.parametrize("guard", ["game_reactive", "game_estimate"])
+def test_redeciding_policies_keep_the_speed_cap(corridor_game: tuple, guard: str) -> None:
+    # they decide at every step, also mid-walk: the guard must still move continuously
+    # along the route at <= v_g (a regression: deciding from the walk's end teleported it)
+    from proute.simulate import simulate
+
+    ctx, grid, result = corridor_game
+    value = result.v_reactive if guard == "game_reactive" else result.v_estimate
+    speed = 1.1 * value
+    r = simulate(
+        ctx,
+        "random_waypoints",
+        guard=guard,
+        guard_speed=speed,
+        dt=0.05,
+        steps=300,
+        seed=3,
+        game_grid=grid,
+    )
+    assert r.speed_cap_violations == 0 and r.off_route == 0
+    assert r.max_guard_speed <= speed * (1 + 1e-9)

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -72,6 +72,10 @@ class GameMove:
         Simulator steps until the next decision (the chosen step's duration over dt).
     waypoints
         The sub-step ends g_1 .. g_K (``(sample,)`` for a fallback).
+    carried
+        Distance already travelled, before this step, on the part of the previous walk
+        the new one keeps (0 unless a re-deciding policy decided mid-walk): the step's
+        own move is the new ``travelled`` minus this.
     """
 
     sample: int
@@ -82,6 +86,7 @@ class GameMove:
     distance: float
     steps: int
     waypoints: tuple[int, ...] = ()
+    carried: float = 0.0
 
 
 class GamePolicy:
@@ -419,10 +424,21 @@ class GamePolicy:
             self._check_jump(state["intruder"], x_new)
         move = None
         if wait <= 0:
-            here = path[-1]
-            move = self.step(here, intruder)
-            path = self._walk(here, move.waypoints)
-            travelled = 0.0
+            keep: list[int] = []
+            if travelled < self.walk_length(path) - 1e-12:
+                # Mid-walk (only the re-deciding policies decide before arriving): keep
+                # the walk up to the next sample ahead and decide from there, so the
+                # guard's position stays continuous and its speed capped.
+                cum = np.cumsum(
+                    [0.0, *(self.grid.distances[a, b] for a, b in itertools.pairwise(path))]
+                )
+                j = max(1, int(np.searchsorted(cum, travelled - 1e-12)))
+                keep, travelled = [path[j - 1]], travelled - float(cum[j - 1])
+                here = path[j]
+            else:
+                here, travelled = path[-1], 0.0
+            move = replace(self.step(here, intruder), carried=travelled)
+            path = keep + self._walk(here, move.waypoints)
             wait = move.steps
         total = self.walk_length(path)
         travelled = min(total, travelled + self.guard_speed * self.dt)

@@ -19,10 +19,9 @@ Reactive (intruder moves first, whole cells: the issue's "conservative", as far 
     non-trivial shared polygon (measured, bench/game.py): the move starts at g, so g
     would have to see every cell the intruder may reach whole, the conservative game's
     requirement without its guarantee. Not a bound either (the guard answers a move it
-    sees at the step's end); its policy, deciding at every simulator step, is judged by
-    the simulator (bench/game.py, table 2). Whole cells are what matter: the estimate's
-    policy loses an intruder that hides behind a reflex vertex in a cell whose centre
-    the guard sees.
+    sees at the step's end, and nothing is checked during its move); its policy,
+    deciding at every simulator step, is judged by the simulator (bench/game.py,
+    table 2, and below).
 Conservative (guard moves first, whole cells, whole moves)
     ``S_0(g, c)``: g sees every cell of ``N_C(c)``. ``S(g, c)`` survives while some guard
     move ``g'`` (``d_tree(g, g') <= r``) has every sample of the tree path g -> g' seeing
@@ -67,10 +66,12 @@ Which value is a bound
     v_conservative >= v_reactive >= v_estimate; with several levels that need not hold,
     and the reported estimate is capped at v_conservative (the true minimum speed is at
     most the bound).
-    What the simulator shows (bench/game.py, table 2): the certified policy never lost
-    the intruder; the reactive policy at 1.1 x v_reactive did not either in the runs
-    reported in the closing note; the estimate's policy at 1.1 x v_estimate loses an
-    intruder that hides behind a reflex vertex (its cell's centre stays in sight).
+    What the simulator shows (bench/game.py, table 2; 21 shared polygons up to 44
+    vertices, 3 intruders, 2000 steps, at 1.1 x each game's speed): the certified
+    policy kept LOS in all 63 runs (45 with a moving guard); the reactive policy lost
+    the intruder in 51 of 108 (LOS down to 0.63), the estimate's in 58 of 108 (down to
+    0.005: an intruder hiding behind a reflex vertex in a cell whose centre stays in
+    sight). Neither cheap speed is one a guard can be bought for.
 
 Fixed points are computed by Kleene iteration from ``S_0`` (bounded by G * C rounds, as
 each round removes a state or stops) with dense float32 products for "some sample within
