@@ -139,6 +139,7 @@ import shapely
 from numpy.typing import NDArray
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import shortest_path
+from shapely import lib
 
 from proute.errors import InvalidOption, InvalidState, NoFeasibleStart, OutsidePolygon
 from proute.geometry import Environment, Pocket
@@ -191,6 +192,10 @@ _STATE_KEYS = frozenset({"version", "fingerprint", "edge", "t", "intruder", "act
 
 #: One pair's row of :attr:`TrackingContext._urgent_rows`.
 _UrgentRow = tuple[tuple[tuple[int, int, tuple[int, ...]], ...], float, float]
+
+#: One candidate of :meth:`TrackingContext.guard_rows`: (q, its ends, a_i, L - a_j, base,
+#: step): the guard's path coordinate is ``base`` (step 0) or ``base + (+-t) * length``.
+_GuardRow = tuple[int, tuple[tuple[int, int, tuple[int, ...]], ...], float, float, float, int]
 
 
 # ------------------------------------------------------------------------ context
@@ -272,6 +277,9 @@ class TrackingContext:
     _edge_lengths: tuple[float, ...] = field(init=False, repr=False)
     _cums: tuple[tuple[float, ...], ...] = field(init=False, repr=False)
     _pockets_memo: dict[tuple[int, ...], tuple[int, ...]] = field(init=False, repr=False)
+    _guard_rows_memo: dict[tuple[int, tuple[int, ...]], tuple[_GuardRow, ...]] = field(
+        init=False, repr=False
+    )
     # Per-pair arrays for the vectorised urgent rule (_choose_urgent): region pocket ids
     # padded with len(pockets) (an appended +inf distance), cores and lengths.
     _region_ids: IntArray = field(init=False, repr=False)
@@ -285,12 +293,26 @@ class TrackingContext:
     # plain Python values: ((end, the single pocket id or -1, region ids) for both ends,
     # a_i, L - a_j).
     _urgent_rows: tuple[_UrgentRow, ...] = field(init=False, repr=False)
+    # Per-plan constants of _compute_distances (performance only, see there): the chords
+    # of all pockets stacked, a table of the distinct fixed sight targets (chord ends and
+    # reflex vertices, exact coordinates), each chord end's and reflex vertex's row in it.
+    _chords: FloatArray = field(init=False, repr=False)
+    _chord_steps: FloatArray = field(init=False, repr=False)
+    _chord_scale: FloatArray = field(init=False, repr=False)
+    _fixed_points: FloatArray = field(init=False, repr=False)
+    _chord_end_rows: IntArray = field(init=False, repr=False)
+    _reflex_rows: IntArray = field(init=False, repr=False)
+    _layouts: dict[bytes, tuple[Any, ...]] = field(init=False, repr=False)
+    _vertex_list: list[list[float]] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self._edge_ends = tuple((int(a), int(b)) for a, b in self.route.edges.tolist())
         self._edge_lengths = tuple(float(x) for x in self.route.edge_lengths.tolist())
         self._cums = tuple(tuple(float(c) for c in pair.cum.tolist()) for pair in self.pairs)
         self._pockets_memo = {}
+        self._guard_rows_memo = {}
+        self._layouts = {}
+        self._vertex_list = self.route.vertices.tolist()
         pad = len(self.pockets)
         ids = np.full((len(self.pairs), 2, 2), pad, dtype=np.int64)
         for q, pair in enumerate(self.pairs):
@@ -313,6 +335,24 @@ class TrackingContext:
                 float(pair.length - pair.cores[1]),
             )
             for pair in self.pairs
+        )
+        self._chords = np.array([p.chord for p in self.pockets], dtype=float).reshape(-1, 2, 2)
+        # _project_many's per-chord terms q - p and where(|q - p|^2 > 0, |q - p|^2, 1),
+        # elementwise, so the same floats as computed there for a subset of the chords
+        self._chord_steps = self._chords[:, 1] - self._chords[:, 0]
+        len2 = np.einsum("ij,ij->i", self._chord_steps, self._chord_steps)
+        self._chord_scale = np.where(len2 > 0, len2, 1.0)
+        reflex_points = np.asarray(self.env.geodesic.points, dtype=float).reshape(-1, 2)
+        # one row per distinct coordinate pair (a dict key: -0.0 and 0.0 share a row)
+        rows: dict[tuple[float, float], int] = {}
+        for point in [*self._chords.reshape(-1, 2).tolist(), *reflex_points.tolist()]:
+            rows.setdefault((point[0], point[1]), len(rows))
+        self._fixed_points = np.array(list(rows), dtype=float).reshape(-1, 2)
+        self._chord_end_rows = np.array(
+            [rows[(a, b)] for a, b in self._chords.reshape(-1, 2).tolist()], dtype=np.int64
+        ).reshape(-1, 2)
+        self._reflex_rows = np.array(
+            [rows[(a, b)] for a, b in reflex_points.tolist()], dtype=np.int64
         )
 
     def edge_coordinates(self, edge: int) -> tuple[IntArray, FloatArray, FloatArray]:
@@ -474,14 +514,19 @@ class TrackingContext:
 
     def contains(self, x: FloatArray) -> bool:
         """Closed point-in-P within eps (the grown polygon of :meth:`sees`)."""
-        return bool(shapely.intersects_xy(self.env.geodesic.grown, float(x[0]), float(x[1])))
+        # shapely.intersects_xy's ufunc without the wrapper (grown is prepared)
+        return bool(lib.intersects_xy(self.env.geodesic.grown, float(x[0]), float(x[1])))
 
     def point(self, edge: int | None, t: float) -> FloatArray:
         """The route point at parameter t of an edge (vertex 0 for an edgeless route)."""
         if edge is None:
             return self.route.vertices[0].copy()
-        a, b = self.route.edges[edge]
-        return (1.0 - t) * self.route.vertices[a] + t * self.route.vertices[b]
+        # the numpy expression (1 - t) v_a + t v_b on Python floats: the same IEEE
+        # operations per coordinate, without four small-array ufunc calls (~2 us a call)
+        a, b = self._edge_ends[edge]
+        va, vb = self._vertex_list[a], self._vertex_list[b]
+        s = 1.0 - t
+        return np.array([s * va[0] + t * vb[0], s * va[1] + t * vb[1]])
 
     def pocket_distances(self, x: Any, wanted: Sequence[int] | None = None) -> FloatArray:
         """d(x, pocket) for the unique pockets (SPEC.md section 5), ``nan`` where not asked.
@@ -505,6 +550,94 @@ class TrackingContext:
         return cached
 
     def _compute_distances(self, x: FloatArray, ids: IntArray) -> FloatArray:
+        """d(x, pocket) for the pockets ``ids`` (:meth:`pocket_distances`, uncached).
+
+        Every line of sight a new point needs (to each chord's foot and ends, and the
+        untested tangent legs of :meth:`GeodesicIndex.point_legs`) is tested in *one*
+        batch, and each distinct segment once: a chord end shared by several chords, a
+        chord end that is a reflex vertex (about half are), and a foot that is exactly a
+        chord end (clipped) reuse one row. The booleans are those of
+        :func:`~proute.geometry.batch.segments_in_polygon` on the same segments (a
+        deduplicated row *is* the same segment [x, point]) and the arithmetic is
+        unchanged (per pocket the same elementwise operations on the same values), so the
+        distances are the same floats (tests/test_tracking_distances.py compares with
+        :meth:`_compute_distances_reference`). The part that depends on ``ids`` only (the
+        chords' terms, the rows of the fixed targets) is memoised per ``ids``
+        (:meth:`_distance_layout`; the sets a step asks for repeat), and the chord ends of
+        pockets that contain x are tested too (their distance stays 0): a few more
+        segments, but no per-step bookkeeping.
+
+        Why: GEOS costs ~1 us per segment plus ~0.4 us to build its linestring (more for
+        hidden segments, ~70% of them), and a call ~3 us more through shapely's wrappers.
+        On agplib randsimple-40-1 (seed 1, random waypoints) a new point tested ~54
+        segments in two calls; now ~33 in one, and the whole step (p50 of
+        :func:`proute.simulate.simulate`, median of 3 runs, load ~0.7) went from 288 to
+        ~230 us (this and the wrapper-free shapely calls; 1479 to ~1050 us on sbgdb_ortho
+        srpg_iso_aligned0000199). A numpy segment-in-polygon test (orientations of every
+        segment against every edge of the grown polygon, with error bounds, GEOS only for
+        the undecided) was estimated at ~50 us for those ~33 x 41 pairs (small-array
+        ufunc overhead), no cheaper than GEOS, so it was not written.
+        """
+        inside = self._inside_pockets(x, ids)
+        if inside.all():
+            return np.zeros(len(ids))
+        p, q, d, scale, fixed, slot_p, slot_q, reflex_slot, reach = self._distance_layout(ids)
+        # _project_many with its per-chord terms precomputed (the same operations)
+        t = np.clip(np.einsum("ij,ij->i", x - p, d) / scale, 0.0, 1.0)
+        feet = p + t[:, None] * d
+        # a foot clipped to an end is that end's coordinates (p + 0 d == p): it shares the
+        # end's row when equal in both coordinates (== also merges -0.0 and 0.0, which no
+        # orientation test tells apart)
+        at_p = (feet == p).all(axis=1)
+        at_q = (feet == q).all(axis=1) & ~at_p
+        free = ~(at_p | at_q)
+        foot_row = np.where(at_p, slot_p, np.where(at_q, slot_q, len(fixed) - 1 + np.cumsum(free)))
+        positions, leg_lengths, seen = self.env.geodesic.point_legs_and_sight(
+            x, np.concatenate([fixed, feet[free]]), reflex_slot
+        )
+        visible = np.concatenate([seen[foot_row], seen[slot_p], seen[slot_q]])
+        lengths = np.hypot(*(np.concatenate([feet, p, q]) - x).T)
+        legs = np.where(visible, lengths, np.inf).reshape(3, -1).min(axis=0)
+        if positions.size:
+            via = (leg_lengths[None, :] + reach[:, positions]).min(axis=1)
+            legs = np.minimum(legs, via)
+        legs[inside] = 0.0
+        return legs
+
+    def _distance_layout(self, ids: IntArray) -> tuple[Any, ...]:
+        """The ``ids``-only terms of :meth:`_compute_distances`, memoised per ``ids``.
+
+        (p, q, q - p, _project_many's denominator, the distinct chord ends (rows of the
+        batch), each pocket's p and q row, each reflex vertex's row or -1, and the rows of
+        ``_reach``), all arrays aligned with ``ids``.
+        """
+        key = ids.tobytes()
+        found = self._layouts.get(key)
+        if found is not None:
+            return found
+        ends = self._chord_end_rows[ids]  # (k, 2) rows into _fixed_points
+        used = np.unique(ends)
+        slot = np.full(len(self._fixed_points), -1, dtype=np.int64)
+        slot[used] = np.arange(used.size)
+        chords = self._chords[ids]
+        found = (
+            chords[:, 0],
+            chords[:, 1],
+            self._chord_steps[ids],
+            self._chord_scale[ids],
+            self._fixed_points[used],
+            slot[ends[:, 0]],
+            slot[ends[:, 1]],
+            slot[self._reflex_rows],
+            self._reach[ids],
+        )
+        if len(self._layouts) >= _POCKETS_MEMO:
+            self._layouts.clear()
+        self._layouts[key] = found
+        return found
+
+    def _compute_distances_reference(self, x: FloatArray, ids: IntArray) -> FloatArray:
+        """:meth:`_compute_distances` before its batching, kept as its test oracle."""
         env = self.env
         geodesic = env.geodesic
         inside = self._inside_pockets(x, ids)
@@ -526,9 +659,13 @@ class TrackingContext:
         return out
 
     def _inside_pockets(self, x: FloatArray, ids: IntArray) -> NDArray[np.bool_]:
-        """Closed point-in-pocket (within eps) for some pockets, one vectorised call."""
+        """Closed point-in-pocket (within eps) for some pockets, one vectorised call.
+
+        ``shapely.lib.intersects_xy``, the ufunc :func:`shapely.intersects_xy` calls (the
+        shapes are prepared in :meth:`build`): the same booleans without its wrapper.
+        """
         return np.asarray(
-            shapely.intersects_xy(self._pocket_shapes[ids], float(x[0]), float(x[1])), dtype=bool
+            lib.intersects_xy(self._pocket_shapes[ids], float(x[0]), float(x[1])), dtype=bool
         )
 
     def region_distance(self, pair: int, end: int, distances: FloatArray) -> float:
@@ -540,6 +677,42 @@ class TrackingContext:
         if len(ids) == 1:  # the common case, without a generator
             return float(distances[ids[0]])
         return float(min((distances[m] for m in ids), default=math.inf))
+
+    def guard_rows(self, edge: int, candidates: tuple[int, ...]) -> tuple[_GuardRow, ...]:
+        """Per candidate pair of a guard on ``edge``: its urgent row and path coordinate form.
+
+        :func:`_path_coordinate` splits on which ends of the edge lie on the pair path;
+        that depends on (edge, pair) only, so it is decided once here (memoised per edge
+        and candidate tuple; a route has a few such tuples per edge) and the step does
+        only the arithmetic ``cum[ka] + (+-t) * length``, the same operations, hence the
+        same floats. Why: the per-candidate dictionary look-ups; measured on
+        agplib randsimple-40-1 (seed 1, 17 edges, 54 candidates on average, distances
+        cached) a selection took 35 us before and 31 us after (median of 3).
+        """
+        key = (edge, candidates)
+        found = self._guard_rows_memo.get(key)
+        if found is not None:
+            return found
+        a, b = self._edge_ends[edge]
+        out = []
+        for q in candidates:
+            ends, a_i, far = self._urgent_rows[q]
+            position = self.path_index[q]
+            ka, kb = position.get(a), position.get(b)
+            cum = self._cums[q]
+            if ka is not None and kb is not None:
+                row = (q, ends, a_i, far, cum[ka], 1 if kb > ka else -1)
+            elif ka is not None:
+                row = (q, ends, a_i, far, cum[ka], 0)
+            elif kb is not None:
+                row = (q, ends, a_i, far, cum[kb], 0)
+            else:  # not reachable: candidates pass through the guard's position
+                raise InvalidState(f"pair path {q} does not pass through edge {edge}")
+            out.append(row)
+        found = tuple(out)
+        if len(self._guard_rows_memo) < _POCKETS_MEMO:
+            self._guard_rows_memo[key] = found
+        return found
 
     def pockets_of(self, pair_ids: Sequence[int]) -> list[int]:
         """The unique pocket ids of the regions of some pairs."""
@@ -1348,32 +1521,18 @@ def _choose_urgent_loop(
     rho = ctx.rho
     inf = math.inf
     isinf = math.isinf
-    rows = ctx._urgent_rows
-    cums = ctx._cums
-    path_index = ctx.path_index
-    a = b = -1
-    length = 0.0
-    if edge is not None:
-        a, b = ctx._edge_ends[edge]
+    if edge is None:
+        rows = tuple((q, *ctx._urgent_rows[q], 0.0, 0) for q in candidates)
+        length = 0.0
+    else:
+        rows = ctx.guard_rows(edge, tuple(candidates))
         length = ctx._edge_lengths[edge]
     found = False
     best_slack = best_approach = 0.0
     best_q = best_end = -1
-    for q in candidates:
-        ends, a_i, far = rows[q]
-        if edge is None:
-            s_guard = 0.0
-        else:  # _path_coordinate, inlined
-            position = path_index[q]
-            ka, kb = position.get(a), position.get(b)
-            if ka is not None and kb is not None:
-                s_guard = float(cums[q][ka] + (t if kb > ka else -t) * length)
-            elif ka is not None:
-                s_guard = cums[q][ka]
-            elif kb is not None:
-                s_guard = cums[q][kb]
-            else:  # not reachable: candidates pass through the guard's position
-                s_guard = _path_coordinate(ctx, q, edge, t)
+    for q, ends, a_i, far, base, step in rows:
+        # _path_coordinate, inlined (TrackingContext.guard_rows); 0.0 without an edge
+        s_guard = float(base + (t if step > 0 else -t) * length) if step else base
         for end, single, ids in ends:
             # region_distance, inlined: one pocket (the common case), several, or none
             if single >= 0:

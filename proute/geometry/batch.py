@@ -22,11 +22,13 @@ from __future__ import annotations
 import numpy as np
 import shapely
 from numpy.typing import NDArray
+from shapely import lib
 
 from proute.geometry.predicates import cross2
 
 __all__ = [
     "closest_pair",
+    "covers_segments",
     "grown_polygon",
     "project_onto_segment",
     "segments_in_polygon",
@@ -35,6 +37,17 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+
+#: ``handle_nan="allow"``, the default of :func:`shapely.linestrings` (shapely >= 2.1);
+#: None on shapely 2.0 (pyproject allows it), whose ``lib.linestrings`` has no such
+#: argument: :func:`covers_segments` then takes the public functions.
+_ALLOW_NAN: np.intc | None
+try:
+    from shapely.creation import HandleNaN
+except ImportError:  # pragma: no cover - shapely 2.0
+    _ALLOW_NAN = None
+else:
+    _ALLOW_NAN = np.intc(HandleNaN.allow)
 
 #: Mitre joins keep the grown polygon's vertex count near n; the limit bevels spikes
 #: sharper than about 11 degrees (the bevel still contains P).
@@ -84,7 +97,33 @@ def segments_in_polygon(grown: shapely.Polygon, a: FloatArray, b: FloatArray) ->
     coords = np.empty((m, 2, 2))
     coords[:, 0] = a_arr
     coords[:, 1] = b_arr
-    return np.asarray(shapely.covers(grown, shapely.linestrings(coords)), dtype=bool)
+    return covers_segments(grown, coords)
+
+
+def covers_segments(grown: shapely.Polygon, coords: FloatArray) -> BoolArray:
+    """``shapely.covers(grown, shapely.linestrings(coords))`` without shapely's wrappers.
+
+    The same two ufuncs of ``shapely.lib`` that :func:`shapely.linestrings` and
+    :func:`shapely.covers` call (with linestrings' default ``handle_nan="allow"``), so
+    the same booleans (tests/geometry/test_batch_segments.py checks it). Why: the Python
+    wrappers (argument handling, the deprecation decorator) cost ~3 us per call (measured:
+    one segment 7.0 us through the wrappers, 4.2 us without), and a tracking step makes
+    three such calls.
+
+    Parameters
+    ----------
+    grown
+        P grown by ``eps``, from :func:`grown_polygon`.
+    coords
+        (m, 2, 2) float64 segment endpoints.
+
+    Returns
+    -------
+    (m,) boolean array.
+    """
+    if _ALLOW_NAN is None:  # pragma: no cover - shapely 2.0
+        return np.asarray(shapely.covers(grown, shapely.linestrings(coords)), dtype=bool)
+    return np.asarray(lib.covers(grown, lib.linestrings(coords, _ALLOW_NAN)), dtype=bool)
 
 
 def tangent_mask(

@@ -47,6 +47,7 @@ from proute.errors import OutsidePolygon
 from proute.geometry import predicates
 from proute.geometry.batch import (
     closest_pair,
+    covers_segments,
     grown_polygon,
     project_onto_segment,
     segments_in_polygon,
@@ -216,6 +217,51 @@ class GeodesicIndex:
         seen = sight.status == 1
         return sight.candidates[seen], sight.lengths[seen]
 
+    def point_legs_and_sight(
+        self, x: Any, targets: FloatArray, reflex_slot: IntArray
+    ) -> tuple[IntArray, FloatArray, NDArray[np.bool_]]:
+        """:meth:`point_legs` and line of sight from x to ``targets``, in one batch.
+
+        Parameters
+        ----------
+        x
+            (2,) a point of P.
+        targets
+            (m, 2) points; the segment [x, target] is tested for each.
+        reflex_slot
+            (r,) per reflex vertex (position into :attr:`points`), the row of ``targets``
+            holding its exact coordinates, or -1. An untested leg [x, u] whose u has a
+            row reuses that row's answer (the same segment, so the same boolean) instead
+            of being tested again.
+
+        Returns
+        -------
+        (positions, lengths, seen): what :meth:`point_legs` returns, and (m,) whether x
+        sees each target (:func:`~proute.geometry.batch.segments_in_polygon`).
+
+        Notes
+        -----
+        Why: a tracking step needs both for a new intruder position, and one
+        ``shapely.covers`` call instead of two saves a call's fixed cost (~4 us); the
+        shared rows (chord ends that are reflex vertices) save ~1 us of GEOS per segment.
+        """
+        point = _point(x)
+        sight = self._sight(point)
+        which = np.nonzero(sight.status == 0)[0]
+        slots = reflex_slot[sight.candidates[which]]
+        shared = slots >= 0
+        own = which[~shared]
+        m = len(targets)
+        coords = np.empty((m + own.size, 2, 2))
+        coords[:, 0] = point
+        coords[:m, 1] = targets
+        coords[m:, 1] = self.points[sight.candidates[own]]
+        seen = covers_segments(self.grown, coords) if len(coords) else np.zeros(0, dtype=bool)
+        sight.status[which[shared]] = np.where(seen[slots[shared]], 1, -1)
+        sight.status[own] = np.where(seen[m:], 1, -1)
+        legs = sight.status == 1
+        return sight.candidates[legs], sight.lengths[legs], seen[:m]
+
     def point_distance(self, a: Any, b: Any) -> float:
         """Geodesic distance d(a, b) between two points of P (SPEC.md section 5).
 
@@ -268,7 +314,7 @@ class GeodesicIndex:
         coords[1 : 1 + ka, 1] = pts[cand_a]
         coords[1 + ka :, 0] = b
         coords[1 + ka :, 1] = pts[cand_b]
-        seen = shapely.covers(self.grown, shapely.linestrings(coords))
+        seen = covers_segments(self.grown, coords)
         if seen[0]:
             return direct
         via_a, via_b = cand_a[seen[1 : 1 + ka]], cand_b[seen[1 + ka :]]
@@ -319,10 +365,13 @@ class GeodesicIndex:
         hit = self._sights.get(key)
         if hit is not None:
             return hit
-        dx = x[0] - self.points[:, 0]
-        dy = x[1] - self.points[:, 1]
-        s_before = dx * self._edge_before[:, 1] - dy * self._edge_before[:, 0]
-        s_after = dx * self._edge_after[:, 1] - dy * self._edge_after[:, 0]
+        # the contiguous columns of _small_distance: the same values as the strided
+        # slices (self.points[:, 0], ...), without six slicing calls per new point
+        px, py, bx, by, ax, ay = self._columns
+        dx = x[0] - px
+        dy = x[1] - py
+        s_before = dx * by - dy * bx
+        s_after = dx * ay - dy * ax
         lengths = np.hypot(dx, dy)
         tol = self.eps * lengths
         opposite = ((s_before > tol) & (s_after < -tol)) | ((s_before < -tol) & (s_after > tol))
@@ -366,7 +415,7 @@ class GeodesicIndex:
         coords[extra : extra + ka, 1] = self.points[sight_a.candidates[which_a]]
         coords[extra + ka :, 0] = sight_b.point
         coords[extra + ka :, 1] = self.points[sight_b.candidates[which_b]]
-        seen = np.asarray(shapely.covers(self.grown, shapely.linestrings(coords)), dtype=bool)
+        seen = covers_segments(self.grown, coords)
         sight_a.status[which_a] = np.where(seen[extra : extra + ka], 1, -1)
         sight_b.status[which_b] = np.where(seen[extra + ka :], 1, -1)
         return bool(extra and seen[0])
