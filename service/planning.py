@@ -67,6 +67,20 @@ def encode_document(doc: Mapping[str, Any]) -> bytes:
     return json.dumps(finite(dict(doc)), separators=(",", ":"), allow_nan=False).encode()
 
 
+def with_plan_id(plan_id: str, encoded: bytes) -> bytes:
+    """``encode_document({"plan_id": plan_id, **doc})`` from ``encode_document(doc)``.
+
+    The same bytes (``plan_id`` first, compact separators), without decoding the
+    document again.
+    """
+    head = b'{"plan_id":' + json.dumps(plan_id).encode()
+    if encoded == b"{}":
+        return head + b"}"
+    if not encoded.startswith(b"{"):
+        raise ValueError("not an encoded JSON object")
+    return head + b"," + encoded[1:]
+
+
 def _guard_start(doc: dict[str, Any], start: list[float]) -> None:
     """Fill ``guard_start`` (and ``guard_start_reason``) of ``doc`` by Algorithm 3."""
     tracking = _optional_module("proute.tracking")
@@ -165,7 +179,9 @@ def run_plan_job(request: dict[str, Any], hard_limit_s: float) -> dict[str, Any]
     Returns
     -------
     dict
-        ``{"document": doc}`` or ``{"error": {...}, "error_class": name}``; an unexpected
+        ``{"encoded": bytes}`` (:func:`encode_document` of the plan document, without
+        ``plan_id``; :func:`with_plan_id` adds it) or ``{"error": {...}, "error_class":
+        name}``; an unexpected
         exception (a bug) adds ``"traceback"`` for the server log (never sent to clients).
     """
     use_alarm = threading.current_thread() is threading.main_thread() and hasattr(
@@ -176,7 +192,10 @@ def run_plan_job(request: dict[str, Any], hard_limit_s: float) -> dict[str, Any]
         previous = signal.signal(signal.SIGALRM, _on_alarm)
         signal.setitimer(signal.ITIMER_REAL, hard_limit_s)
     try:
-        return {"document": plan_document(request)}
+        # encoded here, in the worker: unpickling a large dict and encoding it as JSON in
+        # the server process would hold the GIL and stall the event loop (/track) for
+        # milliseconds per plan; a bytes object crosses the pipe as one copy
+        return {"encoded": encode_document(plan_document(request))}
     except _HardTimeout:
         err = PlannerExhausted(
             f"planning overran its time budget of {hard_limit_s:g} s and was stopped",

@@ -41,7 +41,10 @@ class Settings(BaseSettings):
     retry_after_s
         The ``Retry-After`` value of a 503.
     worker_nice
-        Niceness of the planning processes (they yield the CPU to /track).
+        Niceness of the planning processes (they yield the CPU to /track). Default 19,
+        the lowest priority: planning is batch work and still takes every idle cycle,
+        while /track is latency-bound (with 4 plans in flight on 2 cores, /track's p99
+        rose 3.5-3.7x over idle at 19 against 4.2-4.4x at 10, tests/service).
     track_cache_size
         Plans whose tracking precomputation is kept in memory (LRU).
     state_secret
@@ -61,7 +64,7 @@ class Settings(BaseSettings):
     max_plan_seconds: float = Field(default=300.0, gt=0, le=86_400)
     plan_grace_s: float = Field(default=5.0, ge=0, le=3600)
     retry_after_s: int = Field(default=5, ge=1, le=3600)
-    worker_nice: int = Field(default=10, ge=0, le=19)
+    worker_nice: int = Field(default=19, ge=0, le=19)
     track_cache_size: int = Field(default=128, ge=1, le=100_000)
     state_secret: SecretStr | None = None
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"

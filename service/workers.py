@@ -66,7 +66,7 @@ class PlanningPool:
         *,
         retry_after_s: int = 5,
         hang_grace_s: float = 30.0,
-        nice: int = 10,
+        nice: int = 19,
     ) -> None:
         self.workers = workers
         self.capacity = workers + queue_size

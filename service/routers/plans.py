@@ -15,7 +15,7 @@ import proute.errors as proute_errors
 from proute.errors import InvalidOption, ProuteError
 from service.deps import get_pool, get_settings, get_store
 from service.errors import NotImplementedYet, PlanNotFound, TooManyVertices
-from service.planning import encode_document, run_plan_job
+from service.planning import run_plan_job, with_plan_id
 from service.schemas import ErrorResponse, PlanPublic, PlanRequest
 from service.settings import Settings
 from service.store import PlanStore
@@ -80,7 +80,7 @@ async def create_plan(
     if "error" in result:
         _raise_remote(result)
     plan_id = "p_" + secrets.token_hex(16)
-    raw = encode_document({"plan_id": plan_id, **result["document"]})
+    raw = with_plan_id(plan_id, result["encoded"])
     await run_in_threadpool(store.put, plan_id, raw)
     return Response(
         raw,

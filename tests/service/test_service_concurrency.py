@@ -13,10 +13,13 @@ idle 2.25 ms, loaded 25 ms while other benchmarks ran). The test therefore:
   the server runs at a higher niceness than the server process itself;
 * measures each attempt as an adjacent pair, idle immediately before loaded, so both see
   the same background load (the idle reference is never taken minutes earlier);
-* repeats the pair up to 3 times with fresh plans and requires the 5x ratio on the best
+* repeats the pair up to 5 times with fresh plans and requires the 5x ratio on the best
   attempt. A real regression (/track waiting behind planning, e.g. planning on the event
   loop or in un-niced processes competing at equal priority) is systematic and fails all
-  three attempts; a transient external burst does not recur in all three.
+  attempts; a transient external burst does not recur in all of them. (3 attempts were
+  not enough once /track got faster: its idle p99 fell to 1.2-1.7 ms, so a few ms of
+  scheduling delay under load made ratios of 5.4-7.1 in single attempts on a quiet
+  machine; the best of 3 still passed.)
 
 Each attempt still asserts that all requests and all plans succeed and that plans were
 still running when the loaded /track requests finished, so the loaded window is real.
@@ -36,7 +39,7 @@ from svc_helpers import LiveServer, comb, percentile, shared_polygon
 TRACK_REQUESTS = 200
 PLANS_IN_FLIGHT = 4
 MAX_RATIO = 5.0
-ATTEMPTS = 3
+ATTEMPTS = 5
 
 
 def _track_latencies(
