@@ -12,8 +12,9 @@ tau, a mesh graded twice toward reflex vertices, two rounds of adaptive refineme
 the first ``--graded`` (30) of them.
 Table 2: the simulator's intruders against the certified policy at 1.1 x v_conservative
 (its claim: LOS 1.0, guaranteed), the reactive policy at 1.1 x v_reactive (the issue's
-claim for its "conservative" speed: LOS 1.0, not guaranteed) and the estimate's policy at
-1.1 x v_estimate (how far the estimate can be trusted), ``--steps`` steps.
+claim for its "conservative" speed: LOS 1.0, not guaranteed), the estimate's policy at
+1.1 x v_estimate (how far the estimate can be trusted) and, for reference, Algorithm 4
+at 1.1 x v', ``--steps`` steps; ``--factors 1.1,2,4`` repeats it at larger multiples.
 Table 3: convergence on rooms_corridor (hand-derived value 1.0) over a schedule of
 (h, m, K) and on a few shared polygons (graded grid) at h, h/2, h/4 (m = 2, 2.83, 4),
 h = diam / 20.
@@ -106,61 +107,76 @@ def table_speeds(args: argparse.Namespace) -> list[tuple]:
 
 
 def table_policies(args: argparse.Namespace, rows: list[tuple]) -> None:
-    """Table 2: LOS of both game policies against the simulator's intruders."""
+    """Table 2: LOS of the game policies (and Algorithm 4) against the simulator's intruders.
+
+    Each guard runs at ``factor`` x its own speed for every factor of ``--factors``:
+    the certified policy at v_cons, the reactive one at v_rea, the estimate's at v_est,
+    and (reference) Algorithm 4's urgent rule at v' (``"paper"``, on the uniform rows).
+    """
     from proute.game import GamePolicy, build_grid
     from proute.simulate import simulate
     from proute.tracking import TrackingContext
 
+    factors = [float(f) for f in args.factors.split(",")]
     print()
     print(
-        f"game policies, {args.steps} steps, dt <= 0.05: certified ('game') at 1.1 x v_cons, "
-        "reactive at 1.1 x v_rea, estimate at 1.1 x v_est"
+        f"policies, {args.steps} steps, dt <= 0.05, at factor x their speed: certified "
+        "('game') x v_cons, reactive x v_rea, estimate x v_est, Algorithm 4 ('paper') x v'"
     )
     print(
-        f"{'polygon':34s} {'guard':>13s} {'dt':>5s} {'v_g':>7s} {'intruder':>18s} {'LOS':>6s} "
-        f"{'first':>6s} {'max_v':>7s} off cap intr guaranteed"
+        f"{'polygon':34s} {'guard':>13s} {'factor':>6s} {'dt':>5s} {'v_g':>7s} "
+        f"{'intruder':>18s} {'LOS':>6s} {'first':>6s} {'max_v':>7s} off cap intr guaranteed"
     )
     for name, p, r, grid in rows:
         ctx = TrackingContext.from_plan(p)
-        for guard, value in (
+        guards = [
             ("game", r.v_conservative),
             ("game_reactive", r.v_reactive),
             ("game_estimate", r.v_estimate),
-        ):
+        ]
+        if grid is None:  # the paper's guard once per polygon (graded rows repeat it)
+            guards.append(("paper", p.v_prime))
+        for guard, value in guards:
             if not math.isfinite(value):
                 continue
             if grid is None:
                 grid = build_grid(p.env, p.route, intruder_speed=p.intruder_speed)
-            speed = 1.1 * value if value > 0 else 0.01 * p.intruder_speed
             durations = grid.step_durations if guard == "game" else np.array([grid.tau])
             # every step duration is a power-of-two multiple of the shortest one
             shortest = float(durations.min())
             dt = shortest / math.ceil(shortest / 0.05 - 1e-9)  # <= 0.05, divides every step
-            game = "conservative" if guard == "game" else guard.removeprefix("game_")
-            guaranteed = GamePolicy(grid, speed, dt=dt, game=game).guaranteed
-            for strategy in ("random_waypoints", "greedy_escape", "worst_pair_shuttle"):
-                try:
-                    s = simulate(
-                        ctx,
-                        strategy,
-                        guard=guard,
-                        guard_speed=speed,
-                        dt=dt,
-                        steps=args.steps,
-                        seed=1,
-                        game_grid=grid,
+            for factor in factors:
+                speed = factor * value if value > 0 else 0.01 * p.intruder_speed
+                guaranteed: bool | str = "-"
+                if guard != "paper":
+                    game = "conservative" if guard == "game" else guard.removeprefix("game_")
+                    guaranteed = GamePolicy(grid, speed, dt=dt, game=game).guaranteed
+                for strategy in ("random_waypoints", "greedy_escape", "worst_pair_shuttle"):
+                    extra = {} if guard == "paper" else {"game_grid": grid}
+                    try:
+                        s = simulate(
+                            ctx,
+                            strategy,
+                            guard=guard,
+                            guard_speed=speed,
+                            dt=dt,
+                            steps=args.steps,
+                            seed=1,
+                            **extra,
+                        )
+                    except Exception as exc:  # a bench reports failures instead of stopping
+                        print(
+                            f"{name[:34]:34s} {guard} {strategy}: {type(exc).__name__}: {exc}"[:160]
+                        )
+                        continue
+                    first = "-" if s.first_loss is None else str(s.first_loss["step"])
+                    print(
+                        f"{name[:34]:34s} {guard:>13s} {factor:6.2f} {dt:5.3f} {speed:7.3f} "
+                        f"{strategy:>18s} {s.los_fraction:6.3f} {first:>6s} "
+                        f"{s.max_guard_speed:7.3f} {s.off_route:3d} {s.speed_cap_violations:3d} "
+                        f"{s.intruder_violations:4d} {guaranteed}"
                     )
-                except Exception as exc:  # a bench reports failures instead of stopping
-                    print(f"{name[:34]:34s} {guard} {strategy}: {type(exc).__name__}: {exc}"[:160])
-                    continue
-                first = "-" if s.first_loss is None else str(s.first_loss["step"])
-                print(
-                    f"{name[:34]:34s} {guard:>13s} {dt:5.3f} {speed:7.3f} {strategy:>18s} "
-                    f"{s.los_fraction:6.3f} {first:>6s} {s.max_guard_speed:7.3f} "
-                    f"{s.off_route:3d} {s.speed_cap_violations:3d} {s.intruder_violations:4d} "
-                    f"{guaranteed}"
-                )
-                sys.stdout.flush()
+                    sys.stdout.flush()
 
 
 def _conv_row(name: str, r, substeps: int) -> str:
@@ -227,6 +243,7 @@ def main() -> None:
         "--convergence-time-limit", type=float, default=300.0, help="per game, table 3"
     )
     parser.add_argument("--steps", type=int, default=2000, help="simulation steps, table 2")
+    parser.add_argument("--factors", default="1.1", help="speed multiples in table 2, e.g. 1.1,2,4")
     parser.add_argument("--skip", default="", help="tables to skip, e.g. '2,3'")
     args = parser.parse_args()
     skip = {t.strip() for t in args.skip.split(",") if t.strip()}
