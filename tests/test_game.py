@@ -117,20 +117,14 @@ def test_conservative_at_least_estimate(case) -> None:
     assert result.v_conservative >= result.v_reactive >= result.v_estimate
 
 
-def test_policy_keeps_sight_at_conservative_speed() -> None:
-    env = environment("rooms_corridor")
-    grid = build_grid(env, _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]]))
-    result = game_speed(env, grid.route, grid=grid)
-    policy = GamePolicy(grid, 1.1 * result.v_conservative, dt=0.05)
-    assert policy.guaranteed
-    # the intruder hugs the walls from room to room (the hand-derived worst case)
+def _wall_hugging_tour(policy: GamePolicy, env: Environment, steps: int = 600) -> set[str]:
+    """Run ``policy`` against the hand-derived worst intruder of rooms_corridor."""
     tour = [[3.95, 2.6], [3.95, 2.45], [8.05, 2.45], [8.05, 2.6], [11.5, 3.8], [8.05, 2.6]]
     tour += [[8.05, 2.45], [3.95, 2.45], [3.95, 2.6], [0.5, 0.2]]
     x = np.array([3.9, 3.5])
     state = policy.initial_state(x)
-    reasons = set()
-    goal = 0
-    for _ in range(600):
+    reasons, goal = set(), 0
+    for _ in range(steps):
         if float(np.hypot(*(np.array(tour[goal]) - x))) == 0.0:
             goal = (goal + 1) % len(tour)
         step = np.array(tour[goal]) - x
@@ -140,7 +134,17 @@ def test_policy_keeps_sight_at_conservative_speed() -> None:
         if move is not None:
             reasons.add(move.reason)
         assert env.sees(policy.position(state), x)
-    assert reasons == {"safe"}
+    return reasons
+
+
+def test_policy_keeps_sight_at_conservative_speed() -> None:
+    env = environment("rooms_corridor")
+    grid = build_grid(env, _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]]))
+    result = game_speed(env, grid.route, grid=grid)
+    policy = GamePolicy(grid, 1.1 * result.v_conservative, dt=0.05)
+    assert policy.guaranteed
+    # the intruder hugs the walls from room to room (the hand-derived worst case)
+    assert _wall_hugging_tour(policy, env) == {"safe"}
 
 
 def test_policy_falls_back_and_says_so() -> None:
@@ -227,20 +231,7 @@ def test_graded_multi_step_game_policy_keeps_sight() -> None:
     assert math.isfinite(result.v_conservative)
     policy = GamePolicy(grid, 1.1 * result.v_conservative, dt=0.05)
     assert policy.guaranteed
-    tour = [[3.95, 2.6], [3.95, 2.45], [8.05, 2.45], [8.05, 2.6], [11.5, 3.8], [8.05, 2.6]]
-    tour += [[8.05, 2.45], [3.95, 2.45], [3.95, 2.6], [0.5, 0.2]]
-    x = np.array([3.9, 3.5])
-    state = policy.initial_state(x)
-    goal = 0
-    for _ in range(600):
-        if float(np.hypot(*(np.array(tour[goal]) - x))) == 0.0:
-            goal = (goal + 1) % len(tour)
-        step = np.array(tour[goal]) - x
-        x = x + step / float(np.hypot(*step)) * min(float(np.hypot(*step)), 0.05)
-        assert env.contains_point(x)
-        state, move = policy.advance(state, x)
-        assert move is None or move.safe
-        assert env.sees(policy.position(state), x)
+    assert _wall_hugging_tour(policy, env) <= {"safe"}  # every decision the game's witness
 
 
 def test_cli_simulate_game_guard(tmp_path, capsys) -> None:
@@ -261,25 +252,6 @@ def test_cli_simulate_game_guard(tmp_path, capsys) -> None:
     out = json.loads(capsys.readouterr().out)
     assert out["start_rule"] == "game" and out["los_fraction"] == 1.0
     assert out["guard_speed"] == 0.0  # the plan's speeds.game.v_conservative
-
-
-def _wall_hugging_tour(policy: GamePolicy, env: Environment, steps: int = 600) -> set[str]:
-    """Run ``policy`` against the hand-derived worst intruder of rooms_corridor."""
-    tour = [[3.95, 2.6], [3.95, 2.45], [8.05, 2.45], [8.05, 2.6], [11.5, 3.8], [8.05, 2.6]]
-    tour += [[8.05, 2.45], [3.95, 2.45], [3.95, 2.6], [0.5, 0.2]]
-    x = np.array([3.9, 3.5])
-    state = policy.initial_state(x)
-    reasons, goal = set(), 0
-    for _ in range(steps):
-        if float(np.hypot(*(np.array(tour[goal]) - x))) == 0.0:
-            goal = (goal + 1) % len(tour)
-        step = np.array(tour[goal]) - x
-        x = x + step / float(np.hypot(*step)) * min(float(np.hypot(*step)), 0.05)
-        state, move = policy.advance(state, x)
-        if move is not None:
-            reasons.add(move.reason)
-        assert env.sees(policy.position(state), x)
-    return reasons
 
 
 def test_substeps_policy_keeps_sight_and_walks_in_substeps() -> None:
