@@ -4,9 +4,15 @@
 worker, for a 40- and a 200-vertex plan (from ../shared/polygons when present, else
 generated combs); /plan throughput with 2 planning workers. Load comes from ``wrk``
 (Debian package) when installed, else from an asyncio httpx generator. The /track load
-is a recorded trajectory: ``STEPS`` consecutive valid steps of an intruder moving at
-speed 1 (:func:`record_steps`), cycled, so every request computes a real step (a repeated
-single body would keep the intruder still and hit the per-step caches).
+is recorded: ``CLIENTS`` simulated clients, each ``STEPS`` consecutive valid steps of an
+intruder moving at speed 1 (:func:`record_steps`), interleaved and cycled, so every
+request computes a real step (a repeated single body keeps the intruder still and hits
+the per-step caches: measured 270 us of server CPU per request against ~500 us), the
+requests in flight at once come from different clients (one trajectory replayed by all
+connections made neighbouring steps, of similar cost, arrive together: on the 200-vertex
+plan at 32 connections p99 200-330 ms against 90-112 ms interleaved; the 40-vertex plan's
+p99 stayed 35-39 ms), and each client's previous point was computed ``CLIENTS`` requests
+earlier, as with real clients.
 
 Pinning (``--pin``, default ``both``: every /track row is run unpinned and pinned). On a
 small machine the load generator and the one uvicorn worker compete for the same cores,
@@ -50,8 +56,10 @@ import httpx
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "polygons"
-#: Recorded /track steps cycled by the load generator (record_steps).
-STEPS = 400
+#: Recorded /track trajectories (independent simulated clients) and steps of each, cycled
+#: by the load generator interleaved (record_steps).
+CLIENTS = 32
+STEPS = 50
 #: Shared polygons per size, tried in order: the first that plans (refine disabled) is used.
 POLYGONS = {
     40: ["agplib_simplerand/randsimple-40-1.json"],
@@ -108,21 +116,34 @@ def start_tracking(
             continue
         doc = created.json()
         plan_id = doc["plan_id"]
-        # an intruder start with a feasible guard start (Algorithm 3): try points
+        # intruder starts with a feasible guard start (Algorithm 3): try points
+        starts = []
         for intruder in [*doc["route"]["vertices"], *poly][:200]:
             start = client.post("/track", json={"plan_id": plan_id, "intruder": intruder})
             if start.status_code == 200:
-                break
-        else:
+                starts.append((intruder, start.json()["state"]))
+                if len(starts) == CLIENTS:
+                    break
+        if not starts:
             reasons.append(f"{name}: no feasible start found")
             continue
-        bodies = record_steps(client, plan_id, poly, intruder, start.json()["state"])
-        if isinstance(bodies, str):
-            reasons.append(f"{name}: {bodies}")
+        trajectories = []
+        for k in range(CLIENTS):
+            intruder, state = starts[k % len(starts)]
+            steps = record_steps(client, plan_id, poly, intruder, state, seed=k)
+            if isinstance(steps, str):
+                break
+            trajectories.append(steps)
+        if len(trajectories) < CLIENTS:
+            reasons.append(f"{name}: {steps}")
             continue
+        # interleaved: the requests in flight at once belong to different clients, and a
+        # client's previous point was computed CLIENTS requests earlier (as with real ones)
+        bodies = [t[i] for i in range(STEPS) for t in trajectories]
         print(
             f"plan {name} ({len(poly)} v): {seconds:.1f} s, {len(doc['route']['vertices'])} "
-            f"route vertices; {len(bodies)} recorded /track steps, each answered 200",
+            f"route vertices; {CLIENTS} clients x {STEPS} recorded /track steps "
+            f"({len(starts)} distinct starts), each answered 200",
             file=sys.stderr,
         )
         return name, poly, bodies
@@ -318,10 +339,17 @@ def wrk_run(
         script.write(
             "}\n"
             "counter = 0\n"
+            "offset = 0\n"
+            "threads = 0\n"
+            "function setup(thread)\n"  # each wrk thread starts elsewhere in the cycle
+            "  thread:set('offset', threads * 997)\n"
+            "  threads = threads + 1\n"
+            "end\n"
             'headers = {["Content-Type"] = "application/json"}\n'
             "request = function()\n"
             "  counter = counter + 1\n"
-            '  return wrk.format("POST", nil, headers, bodies[(counter % #bodies) + 1])\n'
+            "  local body = bodies[((counter + offset) % #bodies) + 1]\n"
+            '  return wrk.format("POST", nil, headers, body)\n'
             "end\n"
         )
     try:
