@@ -143,7 +143,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         factory=True,
         host=args.host,
         port=args.port,
-        loop="uvloop",
+        loop=settings.event_loop,
         http="httptools",
         log_config=uvicorn_log_config(settings.log_level),
         access_log=False,  # service.logs writes one JSON line per request instead

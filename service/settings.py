@@ -52,6 +52,15 @@ class Settings(BaseSettings):
         plan store, so restarts and replicas sharing the store accept each other's states.
     log_level
         ``DEBUG``, ``INFO``, ``WARNING`` or ``ERROR``.
+    event_loop
+        ``uvloop`` (default, as the service issue asks) or ``asyncio`` for ``proute
+        serve``. Measured on /track at 32 connections: with a raw asyncio HTTP client
+        (40-vertex plan) uvloop sometimes hands a connection's next request over two
+        rounds of the loop later (p99 of other requests run between two of one
+        connection: 61, against 31 with asyncio; p99 48 ms against 36 ms); with wrk
+        (bench/http_load.py, 2 runs each) uvloop gave 1930-1976 req/s and p99 22-24 ms
+        against 1758-1826 req/s and 23-29 ms on the 40-vertex plan, but p99 81-157 ms
+        against 55-57 ms on the 200-vertex one. Neither is better everywhere.
     """
 
     model_config = SettingsConfigDict(env_prefix="PROUTE_", extra="ignore")
@@ -68,6 +77,7 @@ class Settings(BaseSettings):
     track_cache_size: int = Field(default=128, ge=1, le=100_000)
     state_secret: SecretStr | None = None
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
+    event_loop: Literal["uvloop", "asyncio"] = "uvloop"
 
     @field_validator("log_level", mode="before")
     @classmethod

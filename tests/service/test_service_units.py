@@ -156,3 +156,16 @@ def test_with_plan_id_gives_the_bytes_of_encoding_with_the_id() -> None:
         assert with_plan_id("p_0f", encode_document(doc)) == encode_document(
             {"plan_id": "p_0f", **doc}
         )
+
+
+def test_event_loop_setting_is_validated(monkeypatch: pytest.MonkeyPatch) -> None:
+    from pydantic import ValidationError
+
+    from service.settings import Settings
+
+    assert Settings().event_loop == "uvloop"  # the service issue's choice
+    monkeypatch.setenv("PROUTE_EVENT_LOOP", "asyncio")
+    assert Settings().event_loop == "asyncio"
+    monkeypatch.setenv("PROUTE_EVENT_LOOP", "trio")
+    with pytest.raises(ValidationError):
+        Settings()
