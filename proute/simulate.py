@@ -522,57 +522,19 @@ def simulate(
     result = _first_start(ctx, agent, rng, guard_speed)
     start_rule = result.start_rule
     cap = ctx.v_prime if guard_speed is None else float(guard_speed)
-    budget = ctx.intruder_speed * dt
-    tol = 1e3 * ctx.env.eps
     x = np.asarray(result.state["intruder"], dtype=float)
-    guard = np.asarray(result.guard)
-    guards, intruders = [guard], [x]
-    visible_steps, max_speed = 0, 0.0
-    off_route = cap_violations = intruder_violations = 0
-    first_loss: dict[str, Any] | None = None
-    times = np.zeros(int(steps))
+    tally = _Tally(ctx, dt, cap, int(steps), np.asarray(result.guard), x)
     state = result.state
     for k in range(int(steps)):
-        x_new = agent.step(x, guard, budget)
-        if not ctx.env.contains_point(x_new) or float(np.hypot(*(x_new - x))) > budget + tol:
-            intruder_violations += 1
+        x_new = agent.step(tally.x, tally.guard, tally.budget)
         t0 = time.perf_counter_ns()
         result = track_step(
             ctx, state, x_new, dt=dt, guard_speed=guard_speed, rule=rule or DEFAULT_RULE
         )
-        times[k] = (time.perf_counter_ns() - t0) / 1e3
-        new_guard = np.asarray(result.guard)
-        speed = result.moved / dt
-        max_speed = max(max_speed, speed)
-        euclid = float(np.hypot(*(new_guard - guard)))
-        if math.isfinite(cap) and max(result.moved, euclid) > cap * dt * (1 + 1e-9) + tol:
-            cap_violations += 1
-        if _route_distance(ctx, new_guard) > tol:
-            off_route += 1
-        if result.visible:
-            visible_steps += 1
-        elif first_loss is None:
-            first_loss = {"step": k + 1, "guard": new_guard.tolist(), "intruder": x_new.tolist()}
-        state, x, guard = result.state, x_new, new_guard
-        guards.append(guard)
-        intruders.append(x)
-    return SimulationResult(
-        strategy=intruder,
-        steps=int(steps),
-        dt=float(dt),
-        guard_speed=cap,
-        v_prime=ctx.v_prime,
-        los_fraction=visible_steps / int(steps),
-        first_loss=first_loss,
-        max_guard_speed=max_speed,
-        off_route=off_route,
-        speed_cap_violations=cap_violations,
-        intruder_violations=intruder_violations,
-        step_us=(float(np.percentile(times, 50)), float(np.percentile(times, 99))),
-        guard_path=np.array(guards),
-        intruder_path=np.array(intruders),
-        start_rule=start_rule,
-    )
+        step_us = (time.perf_counter_ns() - t0) / 1e3
+        tally.record(k, x_new, np.asarray(result.guard), result.moved, result.visible, step_us)
+        state = result.state
+    return tally.result(intruder, start_rule)
 
 
 def _simulate_game(
@@ -626,55 +588,97 @@ def _simulate_game(
             f"tries; last: {last}",
             constraint="game_safe_set",
         )
-    x = np.asarray(x, dtype=float)
-    budget = ctx.intruder_speed * dt
-    tol = 1e3 * ctx.env.eps
-    guard = policy.position(state)
-    guards, intruders = [guard], [x]
-    visible_steps, max_speed = 0, 0.0
-    off_route = cap_violations = intruder_violations = 0
-    first_loss: dict[str, Any] | None = None
-    times = np.zeros(steps)
+    tally = _Tally(ctx, dt, cap, steps, policy.position(state), np.asarray(x, dtype=float))
     for k in range(steps):
-        x_new = agent.step(x, guard, budget)
-        if not ctx.env.contains_point(x_new) or float(np.hypot(*(x_new - x))) > budget + tol:
-            intruder_violations += 1
+        x_new = agent.step(tally.x, tally.guard, tally.budget)
         before = float(state["travelled"])
         t0 = time.perf_counter_ns()
         state, move = policy.advance(state, x_new)
-        times[k] = (time.perf_counter_ns() - t0) / 1e3
+        step_us = (time.perf_counter_ns() - t0) / 1e3
         new_guard = policy.position(state)
         moved = float(state["travelled"]) - (move.carried if move is not None else before)
-        max_speed = max(max_speed, moved / dt)
-        euclid = float(np.hypot(*(new_guard - guard)))
-        if max(moved, euclid) > cap * dt * (1 + 1e-9) + tol:
-            cap_violations += 1
-        if _route_distance(ctx, new_guard) > tol:
-            off_route += 1
-        if ctx.sees(new_guard, x_new):
-            visible_steps += 1
-        elif first_loss is None:
-            first_loss = {"step": k + 1, "guard": new_guard.tolist(), "intruder": x_new.tolist()}
-        x, guard = x_new, new_guard
-        guards.append(guard)
-        intruders.append(x)
-    return SimulationResult(
-        strategy=intruder,
-        steps=steps,
-        dt=float(dt),
-        guard_speed=cap,
-        v_prime=ctx.v_prime,
-        los_fraction=visible_steps / steps,
-        first_loss=first_loss,
-        max_guard_speed=max_speed,
-        off_route=off_route,
-        speed_cap_violations=cap_violations,
-        intruder_violations=intruder_violations,
-        step_us=(float(np.percentile(times, 50)), float(np.percentile(times, 99))),
-        guard_path=np.array(guards),
-        intruder_path=np.array(intruders),
-        start_rule="game",
-    )
+        tally.record(k, x_new, new_guard, moved, ctx.sees(new_guard, x_new), step_us)
+    return tally.result(intruder, "game")
+
+
+@dataclass
+class _Tally:
+    """The per-step checks and metrics both guards' simulation loops share."""
+
+    ctx: TrackingContext
+    dt: float
+    cap: float
+    steps: int
+    guard: FloatArray
+    x: FloatArray
+    visible_steps: int = 0
+    max_speed: float = 0.0
+    off_route: int = 0
+    cap_violations: int = 0
+    intruder_violations: int = 0
+    first_loss: dict[str, Any] | None = None
+
+    def __post_init__(self) -> None:
+        self.budget = self.ctx.intruder_speed * self.dt
+        self.tol = 1e3 * self.ctx.env.eps
+        self.times = np.zeros(self.steps)
+        self.guards, self.intruders = [self.guard], [self.x]
+
+    def record(
+        self,
+        k: int,
+        x_new: FloatArray,
+        new_guard: FloatArray,
+        moved: float,
+        visible: bool,
+        step_us: float,
+    ) -> None:
+        """Step k: the intruder's move to ``x_new``, the guard's to ``new_guard``
+        (``moved`` along the route), LOS after both, the guard step's wall time."""
+        if (
+            not self.ctx.env.contains_point(x_new)
+            or float(np.hypot(*(x_new - self.x))) > self.budget + self.tol
+        ):
+            self.intruder_violations += 1
+        self.times[k] = step_us
+        self.max_speed = max(self.max_speed, moved / self.dt)
+        euclid = float(np.hypot(*(new_guard - self.guard)))
+        limit = self.cap * self.dt * (1 + 1e-9) + self.tol
+        if math.isfinite(self.cap) and max(moved, euclid) > limit:
+            self.cap_violations += 1
+        if _route_distance(self.ctx, new_guard) > self.tol:
+            self.off_route += 1
+        if visible:
+            self.visible_steps += 1
+        elif self.first_loss is None:
+            self.first_loss = {
+                "step": k + 1,
+                "guard": new_guard.tolist(),
+                "intruder": x_new.tolist(),
+            }
+        self.x, self.guard = x_new, new_guard
+        self.guards.append(new_guard)
+        self.intruders.append(x_new)
+
+    def result(self, strategy: str, start_rule: str) -> SimulationResult:
+        """The run's :class:`SimulationResult`."""
+        return SimulationResult(
+            strategy=strategy,
+            steps=self.steps,
+            dt=float(self.dt),
+            guard_speed=self.cap,
+            v_prime=self.ctx.v_prime,
+            los_fraction=self.visible_steps / self.steps,
+            first_loss=self.first_loss,
+            max_guard_speed=self.max_speed,
+            off_route=self.off_route,
+            speed_cap_violations=self.cap_violations,
+            intruder_violations=self.intruder_violations,
+            step_us=(float(np.percentile(self.times, 50)), float(np.percentile(self.times, 99))),
+            guard_path=np.array(self.guards),
+            intruder_path=np.array(self.intruders),
+            start_rule=start_rule,
+        )
 
 
 def _as_context(plan_or_ctx: Any) -> TrackingContext:
