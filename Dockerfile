@@ -6,7 +6,8 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
-    PROUTE_STORE_URL=sqlite:////data/proute.db
+    PROUTE_STORE_URL=sqlite:////data/proute.db \
+    NUMBA_CACHE_DIR=/app/.numba-cache
 
 WORKDIR /app
 
@@ -18,9 +19,13 @@ COPY pyproject.toml README.md ./
 COPY proute ./proute
 COPY optim ./optim
 COPY service ./service
+# The tracking step's numba kernels are compiled here into NUMBA_CACHE_DIR, which the
+# runtime user may write (proute/jit.py: without a writable cache they compile at start).
 RUN python -m pip install --no-deps . \
     && useradd --system --uid 10001 --home-dir /app --shell /usr/sbin/nologin proute \
-    && mkdir -p /data && chown proute /data
+    && mkdir -p /data /app/.numba-cache \
+    && python -c "import proute.tracking as t; t.warm_up()" \
+    && chown -R proute /data /app/.numba-cache
 
 USER proute
 VOLUME ["/data"]

@@ -17,6 +17,8 @@ from collections.abc import Iterable, Iterator
 from functools import cache
 from pathlib import Path
 
+import numpy as np
+
 from proute import Environment
 
 __all__ = [
@@ -212,3 +214,15 @@ def shared_polygons(
         path = SHARED_POLYGONS / entry["file"]
         if path.is_file():
             yield entry["name"], load_polygon_file(path)
+
+
+def probe_points(env: Environment, rng: np.random.Generator, k: int = 120) -> np.ndarray:
+    """Points to test predicates at: random points of the bounding box (some outside P),
+    vertices, edge midpoints, edge points at random parameters and lattice points (on the
+    walls of the orthogonal scenes)."""
+    lo, hi = np.array(env.bounds[:2]), np.array(env.bounds[2:])
+    box = lo + rng.random((k, 2)) * (hi - lo)
+    t = rng.random((len(env.starts), 1))
+    on_edges = env.starts + t * (env.ends - env.starts)
+    mids = 0.5 * (env.starts + env.ends)
+    return np.vstack([box, env.vertices, mids, on_edges, np.round(box)])

@@ -53,6 +53,7 @@ from proute.geometry.batch import (
     segments_in_polygon,
     tangent_mask,
 )
+from proute.geometry.fan import FanSight
 
 if TYPE_CHECKING:
     from proute.geometry.environment import Environment, Pocket
@@ -169,6 +170,8 @@ class GeodesicIndex:
         self._before: FloatArray = env.vertices[self.reflex - 1]
         self._after: FloatArray = env.vertices[(self.reflex + 1) % env.n]
         self.grown: shapely.Polygon = grown_polygon(env.vertices, env.eps)
+        #: Fans of segments from one point (the queries below): GEOS's booleans, faster.
+        self.fan = FanSight(self.grown)
         self.graph: csr_matrix = reflex_visibility_graph(
             self.points, self._before, self._after, self.grown, self.eps
         )
@@ -197,7 +200,7 @@ class GeodesicIndex:
     # ----------------------------------------------------------------- point to point
     def sees(self, a: Any, b: Any) -> bool:
         """Line of sight between a and b, with the index's batched predicate."""
-        return bool(segments_in_polygon(self.grown, _point(a), _point(b))[0])
+        return self.fan.sees_one(_point(a), _point(b))
 
     def point_legs(self, x: Any) -> tuple[IntArray, FloatArray]:
         """Reflex vertices that can be the first bend of a shortest path from x.
@@ -252,11 +255,8 @@ class GeodesicIndex:
         shared = slots >= 0
         own = which[~shared]
         m = len(targets)
-        coords = np.empty((m + own.size, 2, 2))
-        coords[:, 0] = point
-        coords[:m, 1] = targets
-        coords[m:, 1] = self.points[sight.candidates[own]]
-        seen = covers_segments(self.grown, coords) if len(coords) else np.zeros(0, dtype=bool)
+        ends = np.concatenate([targets, self.points[sight.candidates[own]]])
+        seen = self.fan.sees(point, ends) if len(ends) else np.zeros(0, dtype=bool)
         sight.status[which[shared]] = np.where(seen[slots[shared]], 1, -1)
         sight.status[own] = np.where(seen[m:], 1, -1)
         legs = sight.status == 1
@@ -388,9 +388,7 @@ class GeodesicIndex:
     def _resolve(self, sight: _PointSight, which: IntArray) -> None:
         """Test line of sight from the sight's point to the candidates ``which``."""
         if which.size:
-            seen = segments_in_polygon(
-                self.grown, sight.point, self.points[sight.candidates[which]]
-            )
+            seen = self.fan.sees(sight.point, self.points[sight.candidates[which]])
             sight.status[which] = np.where(seen, 1, -1)
 
     def _resolve_with(

@@ -15,18 +15,7 @@ import shapely
 
 from proute.geometry import Environment
 from proute.geometry.batch import covers_segments, segments_in_polygon
-from tests.scenes import SCENE_NAMES, SCENES
-
-
-def _points(env: Environment, rng: np.random.Generator, k: int = 120) -> np.ndarray:
-    """Random points of the bounding box (some outside P) plus vertices, edge midpoints,
-    edge points at random parameters and lattice points (walls of the orthogonal scenes)."""
-    lo, hi = np.array(env.bounds[:2]), np.array(env.bounds[2:])
-    box = lo + rng.random((k, 2)) * (hi - lo)
-    t = rng.random((len(env.starts), 1))
-    on_edges = env.starts + t * (env.ends - env.starts)
-    mids = 0.5 * (env.starts + env.ends)
-    return np.vstack([box, env.vertices, mids, on_edges, np.round(box)])
+from tests.scenes import SCENE_NAMES, SCENES, probe_points
 
 
 @pytest.mark.parametrize("name", SCENE_NAMES)
@@ -34,7 +23,7 @@ def test_covers_segments_matches_shapely(name: str) -> None:
     env = Environment(SCENES[name])
     grown = env.geodesic.grown
     rng = np.random.default_rng(11)
-    pts = _points(env, rng)
+    pts = probe_points(env, rng)
     i = rng.integers(0, len(pts), 4000)
     j = rng.integers(0, len(pts), 4000)
     j[:50] = i[:50]  # zero-length segments (tested as points)
@@ -48,7 +37,7 @@ def test_covers_segments_matches_shapely(name: str) -> None:
 def test_point_legs_and_sight_matches_separate_calls(name: str) -> None:
     env = Environment(SCENES[name])
     rng = np.random.default_rng(5)
-    pts = _points(env, rng, 60)
+    pts = probe_points(env, rng, 60)
     pts = pts[env.contains_points(pts)]
     reference = Environment(SCENES[name]).geodesic  # a fresh index: no shared sight cache
     index = env.geodesic

@@ -1,0 +1,38 @@
+"""proute.jit.njit: cached compilation when it can, uncached when no cache is writable."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numba
+
+from proute import jit
+
+
+def test_njit_compiles_without_a_disk_cache_when_none_is_writable(monkeypatch) -> None:
+    real = numba.njit
+    calls: list[dict[str, Any]] = []
+
+    def njit(**options: Any) -> Any:
+        calls.append(options)
+        if options.get("cache"):
+            raise RuntimeError("cannot cache function 'f': no locator available for file")
+        return real(**options)
+
+    monkeypatch.setattr(jit, "_compile", njit)
+
+    def f(x: float) -> float:
+        return 2.0 * x
+
+    compiled = jit.njit(f)
+    assert compiled(1.5) == 3.0
+    assert calls == [{"cache": True, "nogil": True}, {"nogil": True}]
+
+
+def test_njit_caches_when_it_can() -> None:
+    def g(x: float) -> float:
+        return x + 1.0
+
+    compiled = jit.njit(g)
+    assert compiled(1.0) == 2.0
+    assert compiled._cache.__class__.__name__ != "NullCache"
