@@ -144,6 +144,8 @@ from shapely import lib
 from proute.errors import InvalidOption, InvalidState, NoFeasibleStart, OutsidePolygon
 from proute.geometry import Environment, Pocket
 from proute.geometry.batch import segments_in_polygon
+from proute.geometry.fan import warm_up as fan_warm_up
+from proute.jit import njit
 from proute.route import Representative, Route
 
 if TYPE_CHECKING:
@@ -157,6 +159,7 @@ __all__ = [
     "TrackingContext",
     "start_tracking",
     "track_step",
+    "warm_up",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -193,9 +196,9 @@ _STATE_KEYS = frozenset({"version", "fingerprint", "edge", "t", "intruder", "act
 #: One pair's row of :attr:`TrackingContext._urgent_rows`.
 _UrgentRow = tuple[tuple[tuple[int, int, tuple[int, ...]], ...], float, float]
 
-#: One candidate of :meth:`TrackingContext.guard_rows`: (q, its ends, a_i, L - a_j, base,
-#: step): the guard's path coordinate is ``base`` (step 0) or ``base + (+-t) * length``.
-_GuardRow = tuple[int, tuple[tuple[int, int, tuple[int, ...]], ...], float, float, float, int]
+#: :meth:`TrackingContext.urgent_table`: the flat rows of :func:`_urgent_kernel` (pair,
+#: end, lo, hi, ids, core, far, base, step), arrays.
+_UrgentTable = tuple[NDArray[Any], ...]
 
 
 # ------------------------------------------------------------------------ context
@@ -277,21 +280,11 @@ class TrackingContext:
     _edge_lengths: tuple[float, ...] = field(init=False, repr=False)
     _cums: tuple[tuple[float, ...], ...] = field(init=False, repr=False)
     _pockets_memo: dict[tuple[int, ...], tuple[int, ...]] = field(init=False, repr=False)
-    _guard_rows_memo: dict[tuple[int, tuple[int, ...]], tuple[_GuardRow, ...]] = field(
+    _urgent_memo: dict[tuple[int | None, tuple[int, ...]], _UrgentTable] = field(
         init=False, repr=False
     )
-    # Per-pair arrays for the vectorised urgent rule (_choose_urgent): region pocket ids
-    # padded with len(pockets) (an appended +inf distance), cores and lengths.
-    _region_ids: IntArray = field(init=False, repr=False)
-    _core_i: FloatArray = field(init=False, repr=False)
-    _core_j: FloatArray = field(init=False, repr=False)
-    _pair_length: FloatArray = field(init=False, repr=False)
-    _edge_coordinates: dict[int, tuple[IntArray, FloatArray, FloatArray]] = field(
-        init=False, repr=False
-    )
-    # Per-pair constants of the loop form of the urgent rule (_choose_urgent_loop), as
-    # plain Python values: ((end, the single pocket id or -1, region ids) for both ends,
-    # a_i, L - a_j).
+    # Per-pair constants of the urgent rule (urgent_table), as plain Python values:
+    # ((end, the single pocket id or -1, region ids) for both ends, a_i, L - a_j).
     _urgent_rows: tuple[_UrgentRow, ...] = field(init=False, repr=False)
     # Per-plan constants of _compute_distances (performance only, see there): the chords
     # of all pockets stacked, a table of the distinct fixed sight targets (chord ends and
@@ -310,19 +303,9 @@ class TrackingContext:
         self._edge_lengths = tuple(float(x) for x in self.route.edge_lengths.tolist())
         self._cums = tuple(tuple(float(c) for c in pair.cum.tolist()) for pair in self.pairs)
         self._pockets_memo = {}
-        self._guard_rows_memo = {}
+        self._urgent_memo = {}
         self._layouts = {}
         self._vertex_list = self.route.vertices.tolist()
-        pad = len(self.pockets)
-        ids = np.full((len(self.pairs), 2, 2), pad, dtype=np.int64)
-        for q, pair in enumerate(self.pairs):
-            for end, region in enumerate(pair.regions):
-                ids[q, end, : len(region)] = region[:2]
-        self._region_ids = ids
-        self._core_i = np.array([pair.cores[0] for pair in self.pairs], dtype=float)
-        self._core_j = np.array([pair.cores[1] for pair in self.pairs], dtype=float)
-        self._pair_length = np.array([pair.length for pair in self.pairs], dtype=float)
-        self._edge_coordinates = {}
         # `pair.length - a_j` is evaluated left to right in the reference form too, so the
         # precomputed difference is the same float
         self._urgent_rows = tuple(
@@ -354,23 +337,6 @@ class TrackingContext:
         self._reflex_rows = np.array(
             [rows[(a, b)] for a, b in reflex_points.tolist()], dtype=np.int64
         )
-
-    def edge_coordinates(self, edge: int) -> tuple[IntArray, FloatArray, FloatArray]:
-        """Pairs through the interior of ``edge``: (pair ids, cum at the edge's first end,
-        +-1 for the direction the path runs along the edge); cached per edge."""
-        found = self._edge_coordinates.get(edge)
-        if found is None:
-            a, b = self._edge_ends[edge]
-            qs = self.edge_pairs[edge]
-            start = np.empty(len(qs))
-            sign = np.empty(len(qs))
-            for k, q in enumerate(qs):
-                ka, kb = self.path_index[q][a], self.path_index[q][b]
-                start[k] = self._cums[q][ka]
-                sign[k] = 1.0 if kb > ka else -1.0
-            found = (np.asarray(qs, dtype=np.int64), start, sign)
-            self._edge_coordinates[edge] = found
-        return found
 
     # ------------------------------------------------------------- constructors
     @classmethod
@@ -678,40 +644,53 @@ class TrackingContext:
             return float(distances[ids[0]])
         return float(min((distances[m] for m in ids), default=math.inf))
 
-    def guard_rows(self, edge: int, candidates: tuple[int, ...]) -> tuple[_GuardRow, ...]:
-        """Per candidate pair of a guard on ``edge``: its urgent row and path coordinate form.
+    def urgent_table(self, edge: int | None, candidates: tuple[int, ...]) -> _UrgentTable:
+        """The rows of :func:`_urgent_kernel` for a guard on ``edge`` (None: edgeless).
 
-        :func:`_path_coordinate` splits on which ends of the edge lie on the pair path;
-        that depends on (edge, pair) only, so it is decided once here (memoised per edge
-        and candidate tuple; a route has a few such tuples per edge) and the step does
+        One row per (candidate, end), in the order of :func:`_choose_urgent_reference`'s
+        loops. :func:`_path_coordinate` splits on which ends of the edge lie on the pair
+        path; that depends on (edge, pair) only, so it is decided here and the kernel does
         only the arithmetic ``cum[ka] + (+-t) * length``, the same operations, hence the
-        same floats. Why: the per-candidate dictionary look-ups; measured on
-        agplib randsimple-40-1 (seed 1, 17 edges, 54 candidates on average, distances
-        cached) a selection took 35 us before and 31 us after (median of 3).
+        same floats. Memoised per (edge, candidate tuple): a route has a few per edge.
         """
         key = (edge, candidates)
-        found = self._guard_rows_memo.get(key)
+        found = self._urgent_memo.get(key)
         if found is not None:
             return found
-        a, b = self._edge_ends[edge]
-        out = []
+        ends_of = None if edge is None else self._edge_ends[edge]
+        rows: list[tuple[int, int, tuple[int, ...], float, float, float, int]] = []
         for q in candidates:
             ends, a_i, far = self._urgent_rows[q]
-            position = self.path_index[q]
-            ka, kb = position.get(a), position.get(b)
-            cum = self._cums[q]
-            if ka is not None and kb is not None:
-                row = (q, ends, a_i, far, cum[ka], 1 if kb > ka else -1)
-            elif ka is not None:
-                row = (q, ends, a_i, far, cum[ka], 0)
-            elif kb is not None:
-                row = (q, ends, a_i, far, cum[kb], 0)
-            else:  # not reachable: candidates pass through the guard's position
-                raise InvalidState(f"pair path {q} does not pass through edge {edge}")
-            out.append(row)
-        found = tuple(out)
-        if len(self._guard_rows_memo) < _POCKETS_MEMO:
-            self._guard_rows_memo[key] = found
+            base, step = 0.0, 0
+            if ends_of is not None:
+                position = self.path_index[q]
+                ka, kb = position.get(ends_of[0]), position.get(ends_of[1])
+                cum = self._cums[q]
+                if ka is not None and kb is not None:
+                    base, step = cum[ka], (1 if kb > ka else -1)
+                elif ka is not None:
+                    base = cum[ka]
+                elif kb is not None:
+                    base = cum[kb]
+                else:  # not reachable: candidates pass through the guard's position
+                    raise InvalidState(f"pair path {q} does not pass through edge {edge}")
+            for end, _single, region in ends:
+                rows.append((q, end, tuple(region), a_i, far, base, step))
+        sizes = np.array([len(row[2]) for row in rows], dtype=np.int64)
+        hi = np.cumsum(sizes)
+        found = (
+            np.array([row[0] for row in rows], dtype=np.int64),
+            np.array([row[1] for row in rows], dtype=np.int64),
+            hi - sizes,
+            hi,
+            np.array([m for row in rows for m in row[2]], dtype=np.int64),
+            np.array([row[3] for row in rows], dtype=float),
+            np.array([row[4] for row in rows], dtype=float),
+            np.array([row[5] for row in rows], dtype=float),
+            np.array([row[6] for row in rows], dtype=np.int64),
+        )
+        if len(self._urgent_memo) < _POCKETS_MEMO:
+            self._urgent_memo[key] = found
         return found
 
     def pockets_of(self, pair_ids: Sequence[int]) -> list[int]:
@@ -1460,17 +1439,6 @@ def _choose(
     return None
 
 
-#: Below this many candidate pairs the loop form of the urgent rule is faster (numpy's
-#: per-call overhead); above it the vectorised form is (measured with the reference loop:
-#: a 40-vertex plan's /track request cost 380 us with the loop and 500 us vectorised; a
-#: 200-vertex plan's 1480 us with the loop and 650 us vectorised). With the inlined loop
-#: (_choose_urgent_loop) the crossover moved up: median selection time on the plans of
-#: tests/data/tracking_losses.json, 16-32 candidates 16 us loop / 41 us vectorised, 48-64
-#: 37 / 49 us, 64-96 49 / 58 us (no larger sets there; ~0.6 us per candidate for the
-#: loop against ~40 us + 0.2 us per candidate vectorised puts the crossover near 100).
-VECTORISE_FROM = 96
-
-
 def _choose_urgent(
     ctx: TrackingContext,
     candidates: Sequence[int],
@@ -1483,139 +1451,87 @@ def _choose_urgent(
 
     Ties go to the faster approach, then to the lower (pair index, end). The slack is
     negative exactly when the guard is too far from p_e to reach it before the intruder
-    reaches R'_ij(p_e), so this follows the most endangered constraint. Both forms give
-    the same choice (a test checks it); the faster one for the candidate count is used.
-    """
-    if len(candidates) < VECTORISE_FROM:
-        return _choose_urgent_loop(ctx, candidates, x_prev, x_new, edge, t)
-    return _choose_urgent_vectorised(ctx, candidates, x_prev, x_new, edge, t)
+    reaches R'_ij(p_e), so this follows the most endangered constraint.
 
-
-def _choose_urgent_loop(
-    ctx: TrackingContext,
-    candidates: Sequence[int],
-    x_prev: FloatArray,
-    x_new: FloatArray,
-    edge: int | None,
-    t: float,
-) -> tuple[int, int] | None:
-    """:func:`_choose_urgent_reference` with its per-candidate work inlined.
-
-    The same IEEE operations on the same values, so the same choice (a test checks it):
-    region distances are read from ``tolist()`` copies (Python floats equal to the
-    array's), the pair constants from ``ctx._urgent_rows``, the path coordinate is
-    :func:`_path_coordinate`'s expression, ``0.0 if 0.0 > gap else gap`` is
-    ``max(gap, 0.0)`` (NaN and -0.0 included), and the key tuple ``(slack, approach,
-    q, end)`` is compared element by element the way tuple ``<`` does (first element
-    that is not ``==`` decides), so the approach is only computed on a slack tie or for a
-    new best. Why: a 40-vertex plan's step has ~30 candidates, and the reference form's
-    four ``region_distance`` calls, ``_path_coordinate`` call, tuple and attribute reads
-    per candidate were ~60% of the step (profile of POST /track, issue 6).
+    :func:`_choose_urgent_reference` compiled (:func:`_urgent_kernel`, over the flat rows
+    of :meth:`TrackingContext.urgent_table`): the same IEEE operations on the same values
+    in the same order, hence the same choice (tests/test_tracking_vectorised.py checks it
+    on every plan of tests/data/tracking_losses.json). Why: a 40-vertex plan's step has
+    ~50 candidate ends, and the Python loop over them was ~20 % of a /track request after
+    the geometry went compiled (issue 6); an inlined Python loop (~0.6 us per candidate)
+    and a numpy form (~40 us fixed) were tried before and are gone.
     """
     if not candidates:
         return None
     wanted = ctx.pockets_of(candidates)
-    d_prev = ctx.pocket_distances(x_prev, wanted).tolist()
-    d_new = ctx.pocket_distances(x_new, wanted).tolist()
-    eps = ctx.env.eps
-    rho = ctx.rho
-    inf = math.inf
-    isinf = math.isinf
-    if edge is None:
-        rows = tuple((q, *ctx._urgent_rows[q], 0.0, 0) for q in candidates)
-        length = 0.0
-    else:
-        rows = ctx.guard_rows(edge, tuple(candidates))
-        length = ctx._edge_lengths[edge]
+    d_prev = ctx.pocket_distances(x_prev, wanted)
+    d_new = ctx.pocket_distances(x_new, wanted)
+    table = ctx.urgent_table(edge, tuple(candidates))
+    length = 0.0 if edge is None else ctx._edge_lengths[edge]
+    found, q, end = _urgent_kernel(d_new, d_prev, float(t), length, ctx.env.eps, ctx.rho, *table)
+    return (int(q), int(end)) if found else None
+
+
+@njit
+def _urgent_kernel(  # type: ignore[no-untyped-def]
+    d_new, d_prev, t, length, eps, rho, pair, end, lo, hi, ids, core, far, base, step
+):
+    """The loop of :func:`_choose_urgent_reference` over flat (pair, end) rows.
+
+    Row k: pair ``pair[k]``, end ``end[k]``, region pocket ids ``ids[lo[k]:hi[k]]``
+    (empty: a one-ended pair's empty end), a_i ``core[k]``, L - a_j ``far[k]``, and the
+    guard's path coordinate ``base[k]`` (``step[k] == 0``) or ``base[k] + (+-t) length``.
+    A region's distance is Python's ``min`` over its pockets (the first, replaced by
+    any smaller one). The key ``(slack, approach, pair, end)`` is compared as tuple
+    ``<`` does: the first element that is not ``==`` decides.
+    """
     found = False
-    best_slack = best_approach = 0.0
-    best_q = best_end = -1
-    for q, ends, a_i, far, base, step in rows:
-        # _path_coordinate, inlined (TrackingContext.guard_rows); 0.0 without an edge
-        s_guard = float(base + (t if step > 0 else -t) * length) if step else base
-        for end, single, ids in ends:
-            # region_distance, inlined: one pocket (the common case), several, or none
-            if single >= 0:
-                after = d_new[single]
-            else:
-                after = min((d_new[m] for m in ids), default=inf)
-            if isinf(after):
-                continue  # the empty end of a one-ended pair
-            reach = 0.0 if after <= eps else rho * after
-            gap = s_guard - a_i if end == 0 else far - s_guard
-            slack = reach - (0.0 if 0.0 > gap else gap)
-            if found and slack != best_slack and not slack < best_slack:
-                continue  # the common case: decided by the slack, not better
-            if single >= 0:
-                before = d_prev[single]
-            else:
-                before = min((d_prev[m] for m in ids), default=inf)
-            approach = after - before
-            if found and slack == best_slack:  # a tie: the rest of the tuple decides
-                if approach != best_approach:
-                    if not approach < best_approach:
-                        continue
-                elif q != best_q:
-                    if not q < best_q:
-                        continue
-                elif not end < best_end:
+    best_slack = 0.0
+    best_approach = 0.0
+    best_q = -1
+    best_end = -1
+    for k in range(pair.shape[0]):
+        if lo[k] == hi[k]:
+            continue  # the empty end of a one-ended pair
+        after = d_new[ids[lo[k]]]
+        before = d_prev[ids[lo[k]]]
+        for m in range(lo[k] + 1, hi[k]):
+            if d_new[ids[m]] < after:
+                after = d_new[ids[m]]
+            if d_prev[ids[m]] < before:
+                before = d_prev[ids[m]]
+        if math.isinf(after):
+            continue
+        if step[k] > 0:
+            s_guard = base[k] + t * length
+        elif step[k] < 0:
+            s_guard = base[k] + (-t) * length
+        else:
+            s_guard = base[k]
+        reach = 0.0 if after <= eps else rho * after
+        gap = s_guard - core[k] if end[k] == 0 else far[k] - s_guard
+        slack = reach - (0.0 if 0.0 > gap else gap)
+        approach = after - before
+        q = pair[k]
+        e = end[k]
+        if found:
+            if slack != best_slack:
+                if not slack < best_slack:
                     continue
-            found = True
-            best_slack, best_approach, best_q, best_end = slack, approach, q, end
-    return (best_q, best_end) if found else None
-
-
-def _choose_urgent_vectorised(
-    ctx: TrackingContext,
-    candidates: Sequence[int],
-    x_prev: FloatArray,
-    x_new: FloatArray,
-    edge: int | None,
-    t: float,
-) -> tuple[int, int] | None:
-    """:func:`_choose_urgent` vectorised over the candidates (a step on a 1000-pair plan
-    has ~900 of them), with the same IEEE operations as the loop form."""
-    if not candidates:
-        return None
-    wanted = ctx.pockets_of(candidates)
-    d_prev = np.append(ctx.pocket_distances(x_prev, wanted), math.inf)
-    d_new = np.append(ctx.pocket_distances(x_new, wanted), math.inf)
-    eps = ctx.env.eps
-    cand = np.asarray(candidates, dtype=np.int64)
-    ids = ctx._region_ids[cand]  # (c, 2, 2)
-    after = d_new[ids].min(axis=2)  # (c, 2): distance to the region of each end
-    before = d_prev[ids].min(axis=2)
-    s_guard = _path_coordinates(ctx, candidates, cand, edge, t)
-    gap = np.stack(
-        [s_guard - ctx._core_i[cand], ctx._pair_length[cand] - ctx._core_j[cand] - s_guard],
-        axis=1,
-    )
-    valid = ~np.isinf(after)  # the empty end of a one-ended pair never constrains
-    if not valid.any():
-        return None
-    # 0 * inf (rho = 0 on an invalid end) and inf - inf only arise on entries that
-    # np.where or the valid mask drop, as the loop form skips them
-    with np.errstate(invalid="ignore"):
-        reach = np.where(after <= eps, 0.0, ctx.rho * after)
-        slack = reach - np.maximum(gap, 0.0)
-    q_index = np.broadcast_to(cand[:, None], after.shape)[valid]
-    end_index = np.broadcast_to(np.arange(2)[None, :], after.shape)[valid]
-    # np.lexsort sorts by the last key first: slack, then approach, then pair, then end
-    order = np.lexsort((end_index, q_index, after[valid] - before[valid], slack[valid]))
-    k = int(order[0])
-    return int(q_index[k]), int(end_index[k])
-
-
-def _path_coordinates(
-    ctx: TrackingContext, candidates: Sequence[int], cand: IntArray, edge: int | None, t: float
-) -> FloatArray:
-    """:func:`_path_coordinate` for many candidate pairs at once."""
-    if edge is None:
-        return np.zeros(len(cand))
-    if tuple(candidates) == ctx.edge_pairs[edge]:
-        _, start, sign = ctx.edge_coordinates(edge)
-        return start + (sign * t) * ctx._edge_lengths[edge]
-    return np.array([_path_coordinate(ctx, q, edge, t) for q in candidates], dtype=float)
+            elif approach != best_approach:
+                if not approach < best_approach:
+                    continue
+            elif q != best_q:
+                if not q < best_q:
+                    continue
+            elif not e < best_end:
+                continue
+        found = True
+        best_slack = slack
+        best_approach = approach
+        best_q = q
+        best_end = e
+    return found, best_q, best_end
 
 
 def _choose_urgent_reference(
@@ -1695,6 +1611,36 @@ def _path_position(ctx: TrackingContext, q: int, s: float) -> tuple[int, float]:
 
 def _edge_index(ctx: TrackingContext, a: int, b: int) -> int:
     return ctx._edge_of[(min(a, b), max(a, b))]
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the step's kernels now, not on a first request.
+
+    The line-of-sight fan (:func:`proute.geometry.fan.warm_up`) and :func:`_urgent_kernel`,
+    called with the argument types a step uses (C-contiguous float64 and int64 arrays,
+    Python floats), so no other specialisation is compiled later. A cold compile takes
+    ~1-2 s; a cached one loads in well under a second.
+    """
+    fan_warm_up()
+    floats = np.zeros(2)
+    ints = np.zeros(2, dtype=np.int64)
+    _urgent_kernel(
+        floats,
+        floats,
+        0.5,
+        1.0,
+        1e-9,
+        1.0,
+        ints,
+        ints,
+        ints,
+        ints + 1,
+        ints,
+        floats,
+        floats,
+        floats,
+        ints,
+    )
 
 
 # --------------------------------------------------------------------------- state

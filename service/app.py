@@ -29,7 +29,7 @@ from service.state import StateSigner
 from service.store import open_store
 from service.workers import PlanningPool
 
-__all__ = ["app", "create_app"]
+__all__ = ["ProuteApp", "app", "create_app"]
 
 logger = logging.getLogger("proute.service")
 
@@ -40,7 +40,35 @@ def _signing_key(settings: Settings, store: Any) -> bytes:
     return bytes.fromhex(store.meta_setdefault("state_secret", lambda: secrets.token_hex(32)))
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
+class ProuteApp(FastAPI):
+    """FastAPI with the lean POST /track path in front of its middleware stack.
+
+    ``lean`` (a :class:`service.routers.track.LeanTrack`, set by :func:`create_app`)
+    sees every HTTP request first and answers the lean /track ones itself; everything
+    else, and every /track request while FastAPI's native OpenTelemetry is enabled (so
+    that spans and metrics stay complete), goes through ``FastAPI.__call__`` unchanged.
+    """
+
+    lean: track.LeanTrack | None = None
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        lean = self.lean
+        own_limit = getattr(self, "max_body_size", None)  # FastAPI's (unset here)
+        if lean is None or scope["type"] != "http" or own_limit is not None:
+            await super().__call__(scope, receive, send)
+            return
+        telemetry = getattr(self, "_native_telemetry", None)
+        if telemetry is not None and telemetry.enabled():
+            await super().__call__(scope, receive, send)
+            return
+        scope["app"] = self
+        await lean(scope, receive, send)
+
+    async def _stack(self, scope: Any, receive: Any, send: Any) -> None:
+        await super().__call__(scope, receive, send)
+
+
+def create_app(settings: Settings | None = None) -> ProuteApp:
     """Build the service.
 
     Parameters
@@ -51,7 +79,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     Returns
     -------
-    FastAPI
+    ProuteApp
     """
 
     @asynccontextmanager
@@ -71,6 +99,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.signer = StateSigner(_signing_key(resolved, store))
         try:
             await pool.warm_up()
+            tracking = track._tracking_module()
+            if tracking is not None:
+                # the step's compiled kernels, before the first /track (numba's cache
+                # makes this a load after the first start on a machine)
+                await run_in_threadpool(tracking.warm_up)
             logger.info(
                 "proute service ready",
                 extra={"workers": resolved.workers, "store": resolved.store_url.split("://")[0]},
@@ -80,7 +113,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             pool.close()
             store.close()
 
-    app = FastAPI(
+    app = ProuteApp(
         title="proute",
         version=__version__,
         summary="p-routes: a guard's route keeping line-of-sight with an intruder in a polygon",
@@ -97,11 +130,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(plans.router)
     app.include_router(track.router)
     app.include_router(viewer.router)
-    # Outermost last: the request id wraps everything, including 413s; the lean /track
-    # path is innermost, so it runs inside the request id, access log and body limit.
-    app.add_middleware(track.LeanTrackMiddleware)
+    # Outermost last: the request id wraps everything, including 413s. The lean /track
+    # path sits in front of all of it and does their work itself (ProuteApp, LeanTrack).
     app.add_middleware(BodyLimitMiddleware, limit=body_limit)
     app.add_middleware(RequestIdMiddleware)
+    app.lean = track.LeanTrack(app, app._stack, body_limit)
 
     @app.get("/healthz", tags=["operations"], summary="Liveness")
     async def healthz() -> dict[str, str]:

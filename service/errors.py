@@ -29,7 +29,7 @@ from proute.errors import (
     PlannerExhausted,
     ProuteError,
 )
-from service.logs import current_request_id
+from service.logs import REQUEST_ID_KEY, current_request_id
 
 __all__ = [
     "BodyTooLarge",
@@ -218,17 +218,22 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(Exception)
     async def _bug(request: Request, exc: Exception) -> JSONResponse:
+        # Starlette runs this handler outermost, after the request-id middleware has
+        # left: the id comes from the scope it wrote it into
+        rid = current_request_id() or request.scope.get(REQUEST_ID_KEY)
         logger.error(
             "unhandled error on %s %s",
             request.method,
             request.url.path,
             exc_info=(type(exc), exc, exc.__traceback__),
+            extra={"request_id": rid},
         )
         return JSONResponse(
             error_body(
                 "internal_error",
                 "internal server error (logged with this request id)",
-                request_id=current_request_id(),
+                request_id=rid,
             ),
             status_code=500,
+            headers={"x-request-id": rid} if rid else None,
         )

@@ -19,10 +19,15 @@ from typing import Any
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 __all__ = [
+    "REQUEST_ID_KEY",
     "JsonFormatter",
     "RequestIdMiddleware",
     "configure_logging",
     "current_request_id",
+    "log_access",
+    "request_id",
+    "reset_request_id",
+    "set_request_id",
     "uvicorn_log_config",
 ]
 
@@ -33,6 +38,9 @@ _VALID_ID = re.compile(r"^[A-Za-z0-9._-]{1,64}$")
 _STANDARD_ATTRS = set(vars(logging.makeLogRecord({}))) | {"message", "asctime", "color_message"}
 
 access_logger = logging.getLogger("proute.access")
+#: Where :class:`RequestIdMiddleware` also leaves the id: in the ASGI scope, for the 500
+#: handler, which Starlette runs outside every user middleware.
+REQUEST_ID_KEY = "proute.request_id"
 
 
 def current_request_id() -> str | None:
@@ -85,8 +93,54 @@ def configure_logging(level: str) -> None:
     logging.config.dictConfig(uvicorn_log_config(level))
 
 
+def request_id(scope: Scope) -> str:
+    """The request's id: the client's ``X-Request-ID`` when it is a short token, else new.
+
+    An id already in the scope (:data:`REQUEST_ID_KEY`: a request the lean /track path
+    handed on) is kept, so one request has one id.
+    """
+    known = scope.get(REQUEST_ID_KEY)
+    if known is not None:
+        return str(known)
+    for name, value in scope.get("headers", ()):
+        if name == b"x-request-id":
+            given = value.decode("latin-1")
+            if _VALID_ID.match(given):
+                return given
+            break
+    return uuid.uuid4().hex
+
+
+def log_access(scope: Scope, status: int, start: float) -> None:
+    """The access log line of a request that started at ``perf_counter() == start``."""
+    if access_logger.isEnabledFor(logging.INFO):
+        access_logger.info(
+            "request",
+            extra={
+                "method": scope.get("method"),
+                "path": scope.get("path"),
+                "status": status,
+                "duration_ms": round(1000 * (time.perf_counter() - start), 3),
+            },
+        )
+
+
+def set_request_id(rid: str) -> contextvars.Token[str | None]:
+    """Make ``rid`` the id of everything logged until :func:`reset_request_id`."""
+    return _request_id.set(rid)
+
+
+def reset_request_id(token: contextvars.Token[str | None]) -> None:
+    """Undo :func:`set_request_id`."""
+    _request_id.reset(token)
+
+
 class RequestIdMiddleware:
-    """Pure ASGI middleware: request id, ``X-Request-ID`` response header, access log line."""
+    """Pure ASGI middleware: request id, ``X-Request-ID`` response header, access log line.
+
+    The lean /track path (:class:`service.routers.track.LeanTrack`) does the same three
+    things with the same functions for the requests it answers in front of the app.
+    """
 
     def __init__(self, app: ASGIApp) -> None:
         self.app = app
@@ -95,12 +149,8 @@ class RequestIdMiddleware:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        given = None
-        for name, value in scope.get("headers", ()):
-            if name == b"x-request-id":
-                given = value.decode("latin-1")
-                break
-        rid = given if given and _VALID_ID.match(given) else uuid.uuid4().hex
+        rid = request_id(scope)
+        scope[REQUEST_ID_KEY] = rid
         token = _request_id.set(rid)
         start = time.perf_counter()
         status = 0
@@ -117,14 +167,5 @@ class RequestIdMiddleware:
         try:
             await self.app(scope, receive, send_with_id)
         finally:
-            if access_logger.isEnabledFor(logging.INFO):
-                access_logger.info(
-                    "request",
-                    extra={
-                        "method": scope.get("method"),
-                        "path": scope.get("path"),
-                        "status": status,
-                        "duration_ms": round(1000 * (time.perf_counter() - start), 3),
-                    },
-                )
+            log_access(scope, status, start)
             _request_id.reset(token)

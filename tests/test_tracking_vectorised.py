@@ -1,4 +1,4 @@
-"""The vectorised urgent selection equals its loop form (proute.tracking._choose_urgent)."""
+"""The compiled urgent selection equals its reference loop (proute.tracking._choose_urgent)."""
 
 from __future__ import annotations
 
@@ -11,22 +11,17 @@ import pytest
 from proute.tracking import (
     TrackingContext,
     _candidate_pairs,
-    _choose_urgent_loop,
+    _choose_urgent,
     _choose_urgent_reference,
-    _choose_urgent_vectorised,
 )
 from tests.strategies import sample_points
 
 _PLANS = Path(__file__).parent / "data" / "tracking_losses.json"
 
 
-_FORMS = {"vectorised": _choose_urgent_vectorised, "loop": _choose_urgent_loop}
-
-
-@pytest.mark.parametrize("form", sorted(_FORMS))
 @pytest.mark.parametrize("name", sorted(json.loads(_PLANS.read_text())["plans"]))
-def test_fast_urgent_choice_matches_the_reference(name: str, form: str) -> None:
-    choose = _FORMS[form]
+def test_fast_urgent_choice_matches_the_reference(name: str) -> None:
+    choose = _choose_urgent
     doc = json.loads(_PLANS.read_text())["plans"][name]
     ctx = TrackingContext.from_document(doc)
     rng = np.random.default_rng(0)

@@ -44,7 +44,7 @@ before when none applies.
 
 from __future__ import annotations
 
-import inspect
+import time
 from collections.abc import Callable, Coroutine
 from typing import Annotated, Any
 
@@ -52,8 +52,6 @@ from fastapi import APIRouter, Depends, Request, Response
 from fastapi.routing import APIRoute
 from pydantic import ValidationError
 from pydantic_core import to_json
-from starlette.concurrency import run_in_threadpool
-from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import ClientDisconnect
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -61,11 +59,12 @@ from proute.errors import InvalidOption, InvalidState, NoFeasibleStart, OutsideP
 from service.contexts import ContextCache, game_policy
 from service.deps import get_cache, get_signer
 from service.errors import NotImplementedYet
+from service.logs import REQUEST_ID_KEY, log_access, request_id, reset_request_id, set_request_id
 from service.planning import finite
 from service.schemas import ErrorResponse, TrackRequest, TrackResponse
 from service.state import StateSigner
 
-__all__ = ["LeanTrackMiddleware", "router"]
+__all__ = ["LeanTrack", "router"]
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
     code: {"model": ErrorResponse} for code in (404, 409, 413, 422, 501)
@@ -142,52 +141,91 @@ class _LeanTrackRoute(APIRoute):
         return handler
 
 
-class LeanTrackMiddleware:
-    """Pure ASGI middleware: the lean path of POST /track before FastAPI's routing.
+class LeanTrack:
+    """The lean path of POST /track, in front of the whole app (:class:`service.app.ProuteApp`).
 
-    See the module docstring for what it takes and why; the answer is byte for byte
-    the one :class:`_LeanTrackRoute` gives (the same ``_track`` and ``to_json``, and the
-    headers Starlette's ``Response`` writes: ``content-length`` then ``content-type``).
+    It takes ``POST`` on the exact path ``/track`` with no ``root_path``, ``Content-Type:
+    application/json`` and a ``Content-Length`` within the body limit (no
+    ``Transfer-Encoding``); everything else goes to ``downstream`` (the app's middleware
+    stack) untouched, before any byte is read. For what it takes it does the outer
+    middleware's work itself, with the same functions (:mod:`service.logs`: the request
+    id in a context variable and the ``X-Request-ID`` header, the access log line) and
+    answers 200 with the bytes and headers :class:`_LeanTrackRoute` gives (the same
+    ``_track`` and ``to_json``; ``content-length``, ``content-type``, then
+    ``x-request-id``, as Starlette's ``Response`` and the request-id middleware write
+    them).
+
+    Any exception while computing the answer (a body that does not validate, an unknown
+    plan, a tampered state, a bug) sends the request, with the already-read body, through
+    ``downstream`` instead: a step is a pure function of the request, so the app answers it
+    again from scratch with FastAPI's validation and the service's exception handlers,
+    and every error body, status and log line is the one the app gives. Errors cost two
+    attempts; answers cost none of the seven middleware layers and FastAPI's router.
+
+    Why: measured in-process (ASGI calls, no sockets, the 40-vertex benchmark plan's
+    recorded steps, median of 3) the whole app cost ~345 us per request as an innermost
+    middleware and ~295 us in front of the stack; the per-layer ``send`` wrappers, the
+    telemetry and body-limit checks and the exception middleware were the difference.
 
     Parameters
     ----------
     app
-        The wrapped ASGI app (FastAPI's exception middleware and router).
+        The FastAPI app (its ``state`` holds the context cache and the state signer).
+    downstream
+        The app's own ASGI entry (what answers everything else).
+    limit
+        The request body limit in bytes (read per request).
     """
 
-    def __init__(self, app: ASGIApp) -> None:
+    def __init__(self, app: Any, downstream: ASGIApp, limit: Callable[[], int]) -> None:
         self.app = app
+        self.downstream = downstream
+        self.limit = limit
 
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+    def takes(self, scope: Scope) -> bool:
+        """Whether the request is one the lean path answers (before reading the body)."""
         if (
             scope["type"] != "http"
             or scope["path"] != "/track"
             or scope["method"] != "POST"
             or scope.get("root_path")
         ):
-            await self.app(scope, receive, send)
-            return
-        content_type = None
+            return False
+        content_type = length = None
         for name, value in scope["headers"]:
             if name == b"content-type":
+                if content_type is not None:
+                    return False
                 content_type = value
-                break
-        if content_type != b"application/json":
-            await self.app(scope, receive, send)
+            elif name == b"content-length":
+                if length is not None:
+                    return False
+                length = value
+            elif name == b"transfer-encoding":
+                return False
+        if content_type != b"application/json" or length is None or not length.isdigit():
+            return False
+        return int(length) <= self.limit()
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if not self.takes(scope):
+            await self.downstream(scope, receive, send)
             return
+        start = time.perf_counter()
         raw = await _read_body(receive)
+        rid = request_id(scope)
+        scope[REQUEST_ID_KEY] = rid  # a replayed request keeps it
+        token = set_request_id(rid)
         try:
-            body = TrackRequest.model_validate_json(raw)
-        except ValidationError:
-            # FastAPI's own 422 body, from the same bytes
-            await self.app(scope, _replay(raw, receive), send)
-            return
-        state = scope["app"].state
-        try:
-            out = await _track(body, state.cache, state.signer)
-        except Exception as exc:
-            if not await _handle(scope, receive, send, exc):
-                raise
+            state = self.app.state
+            out = await _track(TrackRequest.model_validate_json(raw), state.cache, state.signer)
+        except Exception:
+            out = None
+        finally:
+            reset_request_id(token)
+        if out is None:
+            # the app answers it again, with its own validation and handlers
+            await self.downstream(scope, _replay(raw, receive), send)
             return
         payload = to_json(out, inf_nan_mode="null")
         await send(
@@ -197,10 +235,16 @@ class LeanTrackMiddleware:
                 "headers": [
                     (b"content-length", str(len(payload)).encode("latin-1")),
                     (b"content-type", b"application/json"),
+                    (b"x-request-id", rid.encode("latin-1")),
                 ],
             }
         )
         await send({"type": "http.response.body", "body": payload})
+        token = set_request_id(rid)
+        try:
+            log_access(scope, 200, start)
+        finally:
+            reset_request_id(token)
 
 
 async def _read_body(receive: Receive) -> bytes:
@@ -230,34 +274,6 @@ def _replay(raw: bytes, receive: Receive) -> Receive:
         return {"type": "http.request", "body": raw, "more_body": False}
 
     return replay
-
-
-async def _handle(scope: Scope, receive: Receive, send: Send, exc: Exception) -> bool:
-    """Answer ``exc`` as Starlette's ``ExceptionMiddleware`` would; False when it would not.
-
-    Its handlers are the app's exception handlers without the ``500``/``Exception`` one
-    (Starlette gives that one to ``ServerErrorMiddleware``, outermost), by status code
-    for an ``HTTPException``, else the first class of the exception's MRO.
-    """
-    handlers = scope["app"].exception_handlers
-    handler = None
-    if isinstance(exc, StarletteHTTPException):
-        handler = handlers.get(exc.status_code) if exc.status_code != 500 else None
-    if handler is None:
-        for cls in type(exc).__mro__:
-            if cls is not Exception and cls in handlers:
-                handler = handlers[cls]
-                break
-    if handler is None:
-        return False
-    request = Request(scope, receive, send)
-    if inspect.iscoroutinefunction(handler):
-        response = await handler(request, exc)
-    else:
-        response = await run_in_threadpool(handler, request, exc)
-    if response is not None:
-        await response(scope, receive, send)
-    return True
 
 
 router = APIRouter(tags=["track"], route_class=_LeanTrackRoute)
