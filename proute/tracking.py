@@ -144,6 +144,7 @@ from shapely import lib
 from proute.errors import InvalidOption, InvalidState, NoFeasibleStart, OutsidePolygon
 from proute.geometry import Environment, Pocket
 from proute.geometry.batch import segments_in_polygon
+from proute.geometry.fan import _locate, _segment
 from proute.geometry.fan import warm_up as fan_warm_up
 from proute.jit import njit
 from proute.route import Representative, Route
@@ -518,9 +519,40 @@ class TrackingContext:
     def _compute_distances(self, x: FloatArray, ids: IntArray) -> FloatArray:
         """d(x, pocket) for the pockets ``ids`` (:meth:`pocket_distances`, uncached).
 
+        Compiled (:func:`_pocket_distances_kernel`) where its exact sight filter decides
+        every segment, else :meth:`_compute_distances_batched`; both give the floats of
+        :meth:`_compute_distances_reference` (tests/test_tracking_distances.py). Why: the
+        numpy form below spends ~80 us per new point in ~40 small-array calls; measured
+        over 516 points of randsimple-40-1 (all pockets and a third of them) 110 us
+        numpy against 24 us compiled, and 455 against 208 us on the 200-vertex
+        srpg_iso_aligned0000199, whose boundary points left 181 of 956 queries to the
+        fallback (collinear walls).
+        """
+        inside = self._inside_pockets(x, ids)
+        if inside.all():
+            return np.zeros(len(ids))
+        layout = self._distance_layout(ids)
+        geodesic = self.env.geodesic
+        edges = geodesic.fan._edges
+        if edges is not None:
+            ok, legs = _pocket_distances_kernel(
+                float(x[0]), float(x[1]), *layout, *geodesic._columns, geodesic.eps, *edges, inside
+            )
+            if ok:
+                return legs  # type: ignore[no-any-return]
+        return self._compute_distances_batched(x, inside, layout)
+
+    def _compute_distances_batched(
+        self, x: FloatArray, inside: NDArray[np.bool_], layout: tuple[Any, ...]
+    ) -> FloatArray:
+        """:meth:`_compute_distances` with numpy and one batch of sight tests.
+
+        The form before :func:`_pocket_distances_kernel`, and its fallback when the
+        kernel's exact filter leaves a sight test undecided: those rows are GEOS's here.
+
         Every line of sight a new point needs (to each chord's foot and ends, and the
-        untested tangent legs of :meth:`GeodesicIndex.point_legs`) is tested in *one*
-        batch, and each distinct segment once: a chord end shared by several chords, a
+        untested tangent legs of :meth:`GeodesicIndex.point_legs`) is tested in *one* batch,
+        and each distinct segment once: a chord end shared by several chords, a
         chord end that is a reflex vertex (about half are), and a foot that is exactly a
         chord end (clipped) reuse one row. The booleans are those of
         :func:`~proute.geometry.batch.segments_in_polygon` on the same segments (a
@@ -539,15 +571,11 @@ class TrackingContext:
         segments in two calls; now ~33 in one, and the whole step (p50 of
         :func:`proute.simulate.simulate`, median of 3 runs, load ~0.7) went from 288 to
         ~230 us (this and the wrapper-free shapely calls; 1479 to ~1050 us on sbgdb_ortho
-        srpg_iso_aligned0000199). A numpy segment-in-polygon test (orientations of every
-        segment against every edge of the grown polygon, with error bounds, GEOS only for
-        the undecided) was estimated at ~50 us for those ~33 x 41 pairs (small-array
-        ufunc overhead), no cheaper than GEOS, so it was not written.
+        srpg_iso_aligned0000199). That test is now compiled
+        (:class:`~proute.geometry.fan.FanSight`), and so is the whole form where it can be
+        (:func:`_pocket_distances_kernel`).
         """
-        inside = self._inside_pockets(x, ids)
-        if inside.all():
-            return np.zeros(len(ids))
-        p, q, d, scale, fixed, slot_p, slot_q, reflex_slot, reach = self._distance_layout(ids)
+        p, q, d, scale, fixed, slot_p, slot_q, reflex_slot, reach = layout
         # _project_many with its per-chord terms precomputed (the same operations)
         t = np.clip(np.einsum("ij,ij->i", x - p, d) / scale, 0.0, 1.0)
         feet = p + t[:, None] * d
@@ -587,8 +615,8 @@ class TrackingContext:
         slot[used] = np.arange(used.size)
         chords = self._chords[ids]
         found = (
-            chords[:, 0],
-            chords[:, 1],
+            np.ascontiguousarray(chords[:, 0]),
+            np.ascontiguousarray(chords[:, 1]),
             self._chord_steps[ids],
             self._chord_scale[ids],
             self._fixed_points[used],
@@ -810,6 +838,126 @@ def _project_many(x: FloatArray, chords: FloatArray) -> FloatArray:
 
 
 # ------------------------------------------------------------------------- results
+@njit
+def _sight_row(px, py, fixed, row, cx, cy, dx, dy, side, memo):  # type: ignore[no-untyped-def]
+    """:func:`proute.geometry.fan._segment` to ``fixed[row]``, memoised in ``memo``."""
+    code = memo[row]
+    if code == 2:
+        code = _segment(px, py, fixed[row, 0], fixed[row, 1], cx, cy, dx, dy, side)
+        memo[row] = code
+    return code
+
+
+@njit
+def _pocket_distances_kernel(  # type: ignore[no-untyped-def]
+    x0,
+    x1,
+    p,
+    q,
+    d,
+    scale,
+    fixed,
+    slot_p,
+    slot_q,
+    reflex_slot,
+    reach,
+    rx,
+    ry,
+    rbx,
+    rby,
+    rax,
+    ray,
+    eps,
+    cx,
+    cy,
+    dx,
+    dy,
+    inside,
+):
+    """:meth:`TrackingContext._compute_distances_batched` compiled: (decided, distances).
+
+    The same IEEE operations per pocket on the same values (the projection's two-term
+    dot product, the clipped foot, the ``==`` tests that let a foot reuse an end's
+    answer, hypot legs, the tangent test of :meth:`GeodesicIndex._sight`, the minimum of
+    ``|x - u| + R_c(u)`` over the seen first bends u), so the same floats; sight from x
+    by :mod:`proute.geometry.fan`'s exact filter, each fixed target once. False (and no
+    distances) as soon as a sight test is undecided or x is not decidedly inside the
+    grown polygon: the caller then takes the batched form, where GEOS decides.
+    ``inside`` pockets are 0 and cost nothing.
+    """
+    k = p.shape[0]
+    legs = np.zeros(k)
+    side = np.empty(cx.shape[0], np.int8)
+    if _locate(x0, x1, cx, cy, dx, dy, side) != 1:
+        return False, legs
+    memo = np.full(fixed.shape[0], 2, np.int8)
+    for m in range(k):
+        if inside[m]:
+            continue
+        t = ((x0 - p[m, 0]) * d[m, 0] + (x1 - p[m, 1]) * d[m, 1]) / scale[m]
+        if t < 0.0:
+            t = 0.0
+        elif t > 1.0:
+            t = 1.0
+        f0 = p[m, 0] + t * d[m, 0]
+        f1 = p[m, 1] + t * d[m, 1]
+        sp = _sight_row(x0, x1, fixed, slot_p[m], cx, cy, dx, dy, side, memo)
+        sq = _sight_row(x0, x1, fixed, slot_q[m], cx, cy, dx, dy, side, memo)
+        if f0 == p[m, 0] and f1 == p[m, 1]:
+            sf = sp
+        elif f0 == q[m, 0] and f1 == q[m, 1]:
+            sf = sq
+        else:
+            sf = _segment(x0, x1, f0, f1, cx, cy, dx, dy, side)
+        if sf < 0 or sp < 0 or sq < 0:
+            return False, legs
+        best = math.inf
+        if sf == 1:
+            best = math.hypot(f0 - x0, f1 - x1)
+        if sp == 1:
+            v = math.hypot(p[m, 0] - x0, p[m, 1] - x1)
+            if v < best:
+                best = v
+        if sq == 1:
+            v = math.hypot(q[m, 0] - x0, q[m, 1] - x1)
+            if v < best:
+                best = v
+        legs[m] = best
+    # tangent legs to reflex vertices (the first bends), then R_c beyond them
+    r = rx.shape[0]
+    any_leg = False
+    via = np.full(k, math.inf)
+    for u in range(r):
+        ux = x0 - rx[u]
+        uy = x1 - ry[u]
+        s_before = ux * rby[u] - uy * rbx[u]
+        s_after = ux * ray[u] - uy * rax[u]
+        length = math.hypot(ux, uy)
+        tol = eps * length
+        if (s_before > tol and s_after < -tol) or (s_before < -tol and s_after > tol):
+            continue  # not tangent: never a first bend
+        slot = reflex_slot[u]
+        if slot >= 0:
+            code = _sight_row(x0, x1, fixed, slot, cx, cy, dx, dy, side, memo)
+        else:
+            code = _segment(x0, x1, rx[u], ry[u], cx, cy, dx, dy, side)
+        if code < 0:
+            return False, legs
+        if code == 0:
+            continue
+        any_leg = True
+        for m in range(k):
+            v = length + reach[m, u]
+            if v < via[m]:
+                via[m] = v
+    for m in range(k):
+        if inside[m]:
+            legs[m] = 0.0
+        elif any_leg and via[m] < legs[m]:
+            legs[m] = via[m]
+    return True, legs
+
+
 @dataclass(frozen=True)
 class StepResult:
     """One tracking step (SPEC.md section 10; API.md POST /track).
@@ -1616,7 +1764,8 @@ def _edge_index(ctx: TrackingContext, a: int, b: int) -> int:
 def warm_up() -> None:
     """Compile (or load from numba's cache) the step's kernels now, not on a first request.
 
-    The line-of-sight fan (:func:`proute.geometry.fan.warm_up`) and :func:`_urgent_kernel`,
+    The line-of-sight fan (:func:`proute.geometry.fan.warm_up`), :func:`_urgent_kernel` and
+    :func:`_pocket_distances_kernel`,
     called with the argument types a step uses (C-contiguous float64 and int64 arrays,
     Python floats), so no other specialisation is compiled later. A cold compile takes
     ~1-2 s; a cached one loads in well under a second.
@@ -1624,6 +1773,26 @@ def warm_up() -> None:
     fan_warm_up()
     floats = np.zeros(2)
     ints = np.zeros(2, dtype=np.int64)
+    square = (np.array([0.0, 1.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0, 1.0]))
+    edges = (*square, np.roll(square[0], -1), np.roll(square[1], -1))
+    chord = np.array([[0.25, 0.5]])
+    _pocket_distances_kernel(
+        0.5,
+        0.5,
+        chord,
+        chord + 0.25,
+        np.full((1, 2), 0.25),
+        np.ones(1),
+        np.zeros((2, 2)),
+        ints[:1],
+        ints[:1] + 1,
+        ints,
+        np.zeros((1, 2)),
+        *(floats,) * 6,
+        1e-9,
+        *edges,
+        np.zeros(1, dtype=bool),
+    )
     _urgent_kernel(
         floats,
         floats,

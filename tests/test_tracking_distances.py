@@ -1,9 +1,11 @@
-"""TrackingContext._compute_distances (one deduplicated batch) against its reference.
+"""TrackingContext._compute_distances (compiled, else one numpy batch) against its reference.
 
-The batched form must return the same floats as the two-call form it replaced
-(``_compute_distances_reference``), for intruder points anywhere in P: random interior
-points, polygon vertices, boundary points, chord ends and points on chords, where line of
-sight is decided by the eps-tolerant closed predicate of SPEC.md section 0.
+Both forms -- the kernel (``_pocket_distances_kernel``) and the batched numpy form it
+falls back to when its exact sight filter leaves a segment undecided -- must return the
+same floats as the two-call form they replaced (``_compute_distances_reference``), for
+intruder points anywhere in P: random interior points, polygon vertices, boundary points,
+chord ends and points on chords, where line of sight is decided by the eps-tolerant closed
+predicate of SPEC.md section 0.
 """
 
 from __future__ import annotations
@@ -14,16 +16,21 @@ import numpy as np
 import pytest
 
 from proute.pipeline import plan
-from proute.tracking import TrackingContext
+from proute.tracking import TrackingContext, _pocket_distances_kernel
 from tests.scenes import SCENES, SHARED_POLYGONS
 
-_SHARED = SHARED_POLYGONS / "agplib_simplerand" / "randsimple-40-1.json"
+_SHARED = {
+    "randsimple-40-1": SHARED_POLYGONS / "agplib_simplerand" / "randsimple-40-1.json",
+    # orthogonal: collinear walls put boundary points on undecided sight lines
+    "srpg_iso_aligned0000059": SHARED_POLYGONS / "sbgdb_ortho" / "srpg_iso_aligned0000059.json",
+}
 
 
 def _contexts() -> list[tuple[str, list[list[float]]]]:
     out = [(name, SCENES[name]) for name in ("comb", "spiral", "two_rooms_corridor")]
-    if _SHARED.exists():
-        out.append(("randsimple-40-1", json.loads(_SHARED.read_text())["vertices"]))
+    for name, path in _SHARED.items():
+        if path.exists():
+            out.append((name, json.loads(path.read_text())["vertices"]))
     return out
 
 
@@ -50,15 +57,33 @@ def test_compute_distances_equals_reference(name: str, vertices: list[list[float
     )
     pts = [x for x in pts if ctx.contains(x)]
     all_ids = np.arange(len(ctx.pockets))
+    geodesic = env.geodesic
+    decided = 0
     for k, x in enumerate(pts):
         ids = all_ids if k % 2 else np.sort(rng.choice(all_ids, max(1, len(all_ids) // 3), False))
         want = ctx._compute_distances_reference(x, ids)
-        env.geodesic._sights.clear()  # the batched form must resolve the legs itself
-        got = ctx._compute_distances(x, ids)
-        np.testing.assert_array_equal(got, want)
-        # and with the point's legs already resolved (the cached path)
+        geodesic._sights.clear()  # the batched form must resolve the legs itself
         np.testing.assert_array_equal(ctx._compute_distances(x, ids), want)
-        env.geodesic._sights.clear()
+        inside = ctx._inside_pockets(x, ids)
+        layout = ctx._distance_layout(ids)
+        geodesic._sights.clear()
+        np.testing.assert_array_equal(ctx._compute_distances_batched(x, inside, layout), want)
+        # and with the point's legs already resolved (the cached path)
+        np.testing.assert_array_equal(ctx._compute_distances_batched(x, inside, layout), want)
+        geodesic._sights.clear()
+        ok, legs = _pocket_distances_kernel(
+            float(x[0]),
+            float(x[1]),
+            *layout,
+            *geodesic._columns,
+            geodesic.eps,
+            *geodesic.fan._edges,
+            inside,
+        )
+        if ok:
+            decided += 1
+            np.testing.assert_array_equal(legs, want)
+    assert decided >= 0.8 * len(pts)  # the kernel itself answered most points
 
 
 def test_point_is_the_numpy_expression() -> None:

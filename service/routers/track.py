@@ -26,20 +26,18 @@ body -- goes to FastAPI's own handler of the same route with the already-read bo
 every validation error body is the one FastAPI produced before. Library errors raised
 on the lean path propagate to the same exception handlers (:mod:`service.errors`).
 
-In front of FastAPI's routing, :class:`LeanTrackMiddleware` (the innermost user
-middleware, so inside the request id, access log and body limit) answers the same lean
-requests without FastAPI's router, its per-route exception wrapper and exit stack, and
-Starlette's ``Request``/``Response`` objects: measured in-process (ASGI calls, no
-sockets) on a step of the 40-vertex benchmark plan, the whole app went from 228 to 156 us
-per request, and the server's CPU per request under wrk from ~390 to ~280 us together
-with the inlined urgent rule of :mod:`proute.tracking`. It only takes ``POST`` on the exact path
-``/track`` with no ``root_path`` and ``Content-Type: application/json``; everything else,
-and a lean request whose body does not validate (replayed with the already-read body),
-goes on to FastAPI unchanged, so routing, 405s, redirects and every error body stay
-FastAPI's. An exception of the lean path is answered by the handler FastAPI's exception
-middleware would pick for it (the app's handlers looked up along the exception's MRO,
-without the ``Exception``/500 handler, which Starlette runs outermost), or propagates as
-before when none applies.
+In front of everything, :class:`LeanTrack` (called by :class:`service.app.ProuteApp`
+before FastAPI's middleware stack) answers the same lean requests itself, doing the
+request id, ``X-Request-ID`` header and access log of :mod:`service.logs` and checking
+the body limit from ``Content-Length``; what it does not take, and any request whose
+answer raises (replayed with the already-read body), goes through the whole app
+unchanged, so routing, 405s, 413s and every error body stay the app's. The route's own
+lean handler still serves requests that reach FastAPI (a mounted app's ``root_path``,
+``application/json; charset=...``). Measured on the 40-vertex benchmark plan's recorded
+steps (bench/http_load.py): in-process the app costs ~140 us per request in front of the
+stack against ~205 us through it, and under wrk at 32 connections the server reaches
+3600-3900 requests/s with p99 15.7-16.4 ms (2000 req/s and p99 20-31 ms before the
+compiled kernels of :mod:`proute.geometry.fan` and :mod:`proute.tracking` and this path).
 """
 
 from __future__ import annotations
