@@ -7,12 +7,18 @@ generated combs); /plan throughput with 2 planning workers. Load comes from ``wr
 is recorded: ``CLIENTS`` simulated clients, each ``STEPS`` consecutive valid steps of an
 intruder moving at speed 1 (:func:`record_steps`), interleaved and cycled, so every
 request computes a real step (a repeated single body keeps the intruder still and hits
-the per-step caches: measured 270 us of server CPU per request against ~500 us), the
+the per-step caches: measured, before the compiled tracking kernels, 270 us of server
+CPU per request against ~500 us), the
 requests in flight at once come from different clients (one trajectory replayed by all
 connections made neighbouring steps, of similar cost, arrive together: on the 200-vertex
 plan at 32 connections p99 200-330 ms against 90-112 ms interleaved; the 40-vertex plan's
 p99 stayed 35-39 ms), and each client's previous point was computed ``CLIENTS`` requests
 earlier, as with real clients.
+
+A quiet run of this script (load 0.6-0.9, 10 s per row, after the compiled kernels of
+proute/geometry/fan.py and proute/tracking.py): 40-vertex plan at 32 connections
+3806 req/s, p50 7.9 ms, p99 16.3 ms (pinned 3748, 16.0 ms), 263 us of server CPU per
+request; 200-vertex plan 2399 req/s, p99 24.2 ms; /plan 7.55 plans/s.
 
 Pinning (``--pin``, default ``both``: every /track row is run unpinned and pinned). On a
 small machine the load generator and the one uvicorn worker compete for the same cores,

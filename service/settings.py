@@ -54,13 +54,15 @@ class Settings(BaseSettings):
         ``DEBUG``, ``INFO``, ``WARNING`` or ``ERROR``.
     event_loop
         ``uvloop`` (default, as the service issue asks) or ``asyncio`` for ``proute
-        serve``. Measured on /track at 32 connections: with a raw asyncio HTTP client
-        (40-vertex plan) uvloop sometimes hands a connection's next request over two
-        rounds of the loop later (p99 of other requests run between two of one
-        connection: 61, against 31 with asyncio; p99 48 ms against 36 ms); with wrk
-        (bench/http_load.py, 2 runs each) uvloop gave 1930-1976 req/s and p99 22-24 ms
-        against 1758-1826 req/s and 23-29 ms on the 40-vertex plan, but p99 81-157 ms
-        against 55-57 ms on the 200-vertex one. Neither is better everywhere.
+        serve``. Under uvloop a connection's next request sometimes waits two rounds of
+        the loop (measured with a raw asyncio client at 32 connections: p99 of the
+        requests run between two of one connection 61 with uvloop, 31 with asyncio; why
+        is not known: uvloop writes a response at once when libuv's queue is empty, so
+        it is not write batching). bench/http_load.py, wrk, 32 connections, real steps, one run
+        each on a quiet machine (after the compiled tracking kernels): 40-vertex plan
+        uvloop 3921 req/s p50 7.9 ms p99 15.8 ms, asyncio 3640 req/s, 8.6 ms, 12.3 ms;
+        200-vertex plan uvloop 2646 req/s, 11.9 ms, 22.5 ms, asyncio 2598 req/s, 12.1 ms,
+        17.7 ms. uvloop has the throughput, asyncio the tail.
     """
 
     model_config = SettingsConfigDict(env_prefix="PROUTE_", extra="ignore")
