@@ -215,14 +215,24 @@ def test_viewer_shows_lost_sight_and_wanders(page: Any, live_server: LiveServer)
     _load_and_plan(page, live_server.base_url, "comb", refine=False)
     page.fill("#guard-speed", "0")
     page.fill("#dt", "0.5")
-    page.fill("#max-steps", "30")
+    # More steps than the walk needs, stopped once the intruder is out of sight: a
+    # run of 30 steps at pace 0 could end before the page saw the second mouse move (seen
+    # under load once /track answered in ~1 ms), leaving the intruder where it started.
+    page.fill("#max-steps", "100000")
     page.select_option("#pace", "0")
     # Start at the bar's right end, then aim at the left tooth: the intruder slides along
     # the walls toward it (the mouse stays put, so the browser's pace does not matter).
     page.mouse.move(*_client_point(page, (9.0, 1.0)))
     page.click("#track-start")
     page.mouse.move(*_client_point(page, (1.0, 6.0)))
-    page.wait_for_selector("#los-counter[data-state=done]")
+    page.wait_for_function(
+        """() => {
+            const line = document.getElementById("los-line");
+            return line && line.dataset.visible === "false";
+        }"""
+    )
+    page.click("#track-stop")
+    assert _data(page, "#los-counter", "state") == "stopped"
     assert int(_data(page, "#los-counter", "lost")) > 0
     assert page.locator("#los-line.lost").count() == 1
     assert "lost" in page.get_attribute("#los-counter", "class")
