@@ -9,6 +9,10 @@ extent; ours: the grid/clearance segment checker). OMPL grows for a fixed time t
 unreachable goal; ours runs Algorithm 1 (paper's beta = 0, no truncation, and the
 default) to completion over several seeds. Rates are vertices per second of wall time,
 measured in the same run; the ratio is ours / OMPL's.
+
+One run on a quiet machine after the RRT's inner steps were compiled (proute/rrt.py:
+``_blocked_kernel``, ``_first_crossing_kernel``, ``_tail_nearest``): default/OMPL
+0.79-2.27, paper/OMPL 0.40-3.05 over the five polygons (before: 0.25-0.55).
 """
 
 from __future__ import annotations

@@ -29,6 +29,7 @@ from scipy.spatial import cKDTree
 from proute.errors import InvalidOption
 from proute.geometry import Environment
 from proute.geometry.predicates import cross2, point_segment_distance
+from proute.jit import njit
 from proute.route import Route
 
 __all__ = [
@@ -232,6 +233,15 @@ class ValidityChecker:
                     buckets.setdefault((i, j), []).append(k)
         self._buckets = {key: np.array(v, dtype=np.int64) for key, v in buckets.items()}
         self._empty = np.zeros(0, dtype=np.int64)
+        # the same buckets as one CSR table for _blocked_kernel: cell (i, j) holds
+        # _cell_edges[_cell_start[i * ny + j] : _cell_start[i * ny + j + 1]]
+        ny = self._shape[1]
+        cells = sorted(buckets, key=lambda key: key[0] * ny + key[1])
+        sizes = np.zeros(self._shape[0] * ny + 1, dtype=np.int64)
+        for i, j in cells:
+            sizes[i * ny + j + 1] = len(buckets[(i, j)])
+        self._cell_start = np.cumsum(sizes)
+        self._cell_edges = np.array([k for key in cells for k in buckets[key]], dtype=np.int64)
         # edge data as flat arrays: gathering 1-D arrays is cheaper than (k, 2) slices
         self._px, self._py = env.starts[:, 0].copy(), env.starts[:, 1].copy()
         self._qx, self._qy = env.ends[:, 0].copy(), env.ends[:, 1].copy()
@@ -272,6 +282,38 @@ class ValidityChecker:
         ``t`` is the first proper crossing of an edge when there is one (so [a, a + s (b -
         a)] for s < t misses those edges), else 0.
         """
+        code, t = _blocked_kernel(
+            float(a[0]),
+            float(a[1]),
+            float(b[0]),
+            float(b[1]),
+            float(clearance_a),
+            self.env.eps,
+            self._cell,
+            float(self._origin[0]),
+            float(self._origin[1]),
+            self._shape[0],
+            self._shape[1],
+            self._cell_start,
+            self._cell_edges,
+            self._px,
+            self._py,
+            self._qx,
+            self._qy,
+            self._ex,
+            self._ey,
+            self._elen,
+        )
+        if code == 0:
+            return None
+        if code == 1:
+            return float(t)
+        return None if self.env.segment_in_polygon(a, b) else 0.0
+
+    def blocked_at_reference(
+        self, a: FloatArray, b: FloatArray, clearance_a: float
+    ) -> float | None:
+        """:meth:`blocked_at` in numpy, kept as the test oracle of :func:`_blocked_kernel`."""
         dx, dy = float(b[0] - a[0]), float(b[1] - a[1])
         length = math.hypot(dx, dy)
         if length < clearance_a:
@@ -301,6 +343,79 @@ class ValidityChecker:
         return None if self.env.segment_in_polygon(a, b) else 0.0
 
 
+@njit
+def _blocked_kernel(  # type: ignore[no-untyped-def]
+    ax,
+    ay,
+    bx,
+    by,
+    clearance_a,
+    eps,
+    cell,
+    ox,
+    oy,
+    nx,
+    ny,
+    cell_start,
+    cell_edges,
+    px,
+    py,
+    qx,
+    qy,
+    ex,
+    ey,
+    elen,
+):
+    """:meth:`ValidityChecker.blocked_at_reference` compiled: (code, t).
+
+    Code 0: [a, b] lies in P (shorter than a's clearance, no edge under its box, or every
+    edge apart from it by more than eps); 1: it first crosses an edge properly at
+    parameter t; 2: an edge within eps and no proper crossing, for the exact predicate.
+    The same operations on the same values per edge as the numpy form (an edge listed in
+    several cells is tested again, as there), so the same decisions and t.
+    """
+    dx = bx - ax
+    dy = by - ay
+    length = math.hypot(dx, dy)
+    if length < clearance_a:
+        return 0, 0.0
+    i0 = max(math.floor((min(ax, bx) - eps - ox) / cell), 0)
+    i1 = min(math.floor((max(ax, bx) + eps - ox) / cell), nx - 1)
+    j0 = max(math.floor((min(ay, by) - eps - oy) / cell), 0)
+    j1 = min(math.floor((max(ay, by) + eps - oy) / cell), ny - 1)
+    seen = False
+    near = False
+    crossed = False
+    best = math.inf
+    for i in range(i0, i1 + 1):
+        for j in range(j0, j1 + 1):
+            c = i * ny + j
+            for m in range(cell_start[c], cell_start[c + 1]):
+                k = cell_edges[m]
+                seen = True
+                side_p = (dx * (py[k] - ay) - dy * (px[k] - ax)) / length
+                side_q = (dx * (qy[k] - ay) - dy * (qx[k] - ax)) / length
+                side_a = (ex[k] * (ay - py[k]) - ey[k] * (ax - px[k])) / elen[k]
+                side_b = (ex[k] * (by - py[k]) - ey[k] * (bx - px[k])) / elen[k]
+                if (side_p > eps and side_q > eps) or (side_p < -eps and side_q < -eps):
+                    continue
+                if (side_a > eps and side_b > eps) or (side_a < -eps and side_b < -eps):
+                    continue
+                near = True
+                if ((side_p > eps and side_q < -eps) or (side_p < -eps and side_q > eps)) and (
+                    (side_a > eps and side_b < -eps) or (side_a < -eps and side_b > eps)
+                ):
+                    crossed = True
+                    t = side_a / (side_a - side_b)
+                    if t < best:
+                        best = t
+    if not seen or not near:
+        return 0, 0.0
+    if crossed:
+        return 1, best
+    return 2, 0.0
+
+
 #: A truncated step keeps this fraction of the free part before the first crossing, and
 #: is dropped when shorter than MIN_TRUNCATED of the full step.
 TRUNCATE_KEEP = 0.9
@@ -323,7 +438,52 @@ def _steer_valid(
 def _first_cut_crossing(
     a: FloatArray, b: FloatArray, cut_a: FloatArray, cut_b: FloatArray, tol: float
 ) -> tuple[NDArray[np.int64], float] | None:
-    """Cuts crossed by [a, b] at the smallest parameter t > 0 (ties within ``tol``)."""
+    """Cuts crossed by [a, b] at the smallest parameter t > 0 (ties within ``tol``).
+
+    Compiled (:func:`_first_crossing_kernel`); :func:`_first_cut_crossing_reference` is
+    the numpy form and its test oracle (the same operations, so the same answer).
+    """
+    hit, ids, t = _first_crossing_kernel(
+        float(a[0]), float(a[1]), float(b[0]), float(b[1]), cut_a, cut_b, float(tol)
+    )
+    return (ids, t) if hit else None
+
+
+@njit
+def _first_crossing_kernel(a0, a1, b0, b1, cut_a, cut_b, tol):  # type: ignore[no-untyped-def]
+    """:func:`_first_cut_crossing_reference` per cut: (any hit, hit ids, t)."""
+    d0 = b0 - a0
+    d1 = b1 - a1
+    length = math.hypot(d0, d1)
+    tol_t = tol / max(length, tol)
+    k = cut_a.shape[0]
+    t_hit = np.full(k, np.inf)
+    t_min = np.inf
+    for c in range(k):
+        e0 = cut_b[c, 0] - cut_a[c, 0]
+        e1 = cut_b[c, 1] - cut_a[c, 1]
+        denom = d0 * e1 - d1 * e0
+        if not abs(denom) > 0:
+            continue
+        r0 = cut_a[c, 0] - a0
+        r1 = cut_a[c, 1] - a1
+        t = (r0 * e1 - r1 * e0) / denom
+        u = (r0 * d1 - r1 * d0) / denom
+        tol_u = tol / max(math.hypot(e0, e1), tol)
+        if t > tol_t and t <= 1.0 + tol_t and u >= -tol_u and u <= 1 + tol_u:
+            t_hit[c] = t
+            if t < t_min:
+                t_min = t
+    if t_min == np.inf:
+        return False, np.zeros(0, dtype=np.int64), 0.0
+    ids = np.nonzero(t_hit <= t_min + tol_t)[0].astype(np.int64)
+    return True, ids, min(t_min, 1.0)
+
+
+def _first_cut_crossing_reference(
+    a: FloatArray, b: FloatArray, cut_a: FloatArray, cut_b: FloatArray, tol: float
+) -> tuple[NDArray[np.int64], float] | None:
+    """:func:`_first_cut_crossing` in numpy (the test oracle of its kernel)."""
     d = b - a
     e = cut_b - cut_a
     denom = cross2(d[None, :], e)
@@ -519,25 +679,35 @@ SAMPLE_BLOCK = 256
 def _nearest_from(best: int, best_d: float, kd_size: int, tree: _Tree, x: FloatArray) -> int:
     """Nearest vertex given the nearest among the first ``kd_size`` (index, distance)."""
     if tree.size > kd_size:
-        tail = tree.points[kd_size : tree.size] - x
-        d2 = np.einsum("ij,ij->i", tail, tail)
-        j = int(np.argmin(d2))
-        if d2[j] < best_d * best_d:
-            return kd_size + j
+        j, d2 = _tail_nearest(tree.points, kd_size, tree.size, float(x[0]), float(x[1]))
+        if d2 < best_d * best_d:
+            return int(j)
     return best
+
+
+@njit
+def _tail_nearest(points, start, stop, x0, x1):  # type: ignore[no-untyped-def]
+    """First index of the least squared distance to x over points[start:stop], and it.
+
+    The numpy form's operations (``tail = points - x``, ``tail . tail`` per row, the
+    first argmin), compiled: the scan of the points added since the KD-tree was built.
+    """
+    best = start
+    best_d2 = np.inf
+    for i in range(start, stop):
+        tx = points[i, 0] - x0
+        ty = points[i, 1] - x1
+        d2 = tx * tx + ty * ty
+        if d2 < best_d2:
+            best = i
+            best_d2 = d2
+    return best, best_d2
 
 
 def _nearest(kd: cKDTree, kd_size: int, tree: _Tree, x: FloatArray) -> int:
     """Nearest tree vertex: a KD-tree over the first ``kd_size`` points plus a scan of the rest."""
     d_kd, i_kd = kd.query(x)
-    best, best_d = int(i_kd), float(d_kd)
-    if tree.size > kd_size:
-        tail = tree.points[kd_size : tree.size] - x
-        d2 = np.einsum("ij,ij->i", tail, tail)
-        j = int(np.argmin(d2))
-        if d2[j] < best_d * best_d:
-            best = kd_size + j
-    return best
+    return _nearest_from(int(i_kd), float(d_kd), kd_size, tree, x)
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,17 @@ def test_njit_compiles_without_a_disk_cache_when_none_is_writable(monkeypatch) -
 
     compiled = jit.njit(f)
     assert compiled(1.5) == 3.0
-    assert calls == [{"cache": True, "nogil": True}, {"nogil": True}]
+    options = {"nogil": True, "error_model": "numpy"}
+    assert calls == [{"cache": True, **options}, options]
+
+
+def test_division_by_zero_is_ieee_as_in_numpy() -> None:
+    def ratio(a: float, b: float) -> float:
+        return a / b
+
+    compiled = jit.njit(ratio)
+    assert compiled(1.0, 0.0) == float("inf")
+    assert compiled(0.0, 0.0) != compiled(0.0, 0.0)  # nan
 
 
 def test_njit_caches_when_it_can() -> None:
