@@ -42,6 +42,7 @@ __all__ = [
     "default_step",
     "extend_to_regions",
     "grow_rrt",
+    "warm_up",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -838,3 +839,16 @@ def extend_to_regions(
 def _coords(geom: shapely.Geometry) -> list[tuple[float, float]]:
     """All coordinates of a (multi-part) geometry."""
     return [tuple(c) for c in shapely.get_coordinates(geom).tolist()]
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the RRT's kernels, with a planner's arg types."""
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    checker = ValidityChecker(Environment(square))
+    checker.blocked_at(np.array([0.5, 0.5]), np.array([0.9, 0.9]), 0.0)
+    # (fresh, writable arrays: numba compiles another specialisation for read-only ones)
+    _first_cut_crossing(np.zeros(2), np.ones(2), np.eye(2), np.eye(2)[::-1].copy(), 1e-9)
+    tree = _Tree.with_capacity(2)
+    tree.add(np.zeros(2), -1, 0.0)
+    tree.add(np.ones(2), 0, 0.0)
+    _nearest_from(0, 1.0, 1, tree, np.full(2, 0.5))

@@ -236,13 +236,14 @@ def worker_init(nice: int) -> None:
 def ping() -> int:
     """A job used to warm up and probe the pool: loads the compiled kernels, returns the pid.
 
-    The planner's line-of-sight queries run numba kernels (:mod:`proute.geometry.fan`);
-    loading them here (from numba's disk cache, ~0.15 s; a first compile ~1.2 s) keeps
-    that out of a worker's first plan. Later pings find them loaded (microseconds).
+    The planner runs numba kernels (the RRT's inner steps, :mod:`proute.geometry.fan`);
+    loading them here (from numba's disk cache, ~0.2 s; a first compile ~2 s) keeps that
+    out of a worker's first plan. Later pings find them loaded (microseconds).
     """
     import os
 
-    from proute.tracking import warm_up
+    from proute import rrt, tracking
 
-    warm_up()
+    rrt.warm_up()
+    tracking.warm_up()
     return os.getpid()
