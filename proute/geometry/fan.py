@@ -13,14 +13,17 @@ P grown by eps", with the *same booleans*, in ~0.1-0.3 us per segment:
   predicates*, 1997): the float sign is then the exact sign. x is located by the
   crossing number over every ring of the grown polygon; a segment from an interior x is
   covered iff it meets no boundary edge, and not covered as soon as it crosses an edge
-  properly (at an interior point of both: it enters the exterior there).
+  properly (at an interior point of both: it enters the exterior there). An edge whose
+  bounding box is disjoint from the segment's (exact comparisons) is skipped: it cannot
+  meet it.
 - **Undecided otherwise, and GEOS decides.** A filter that fails (x, a target or an edge
   end on or within ~1e-16 relative of a line it is tested against), a segment touching
   an edge, x on the boundary, non-finite input: the row is sent to
   :func:`~proute.geometry.batch.covers_segments`, so the answer is always GEOS's. On
-  random and vertex-anchored fans of the shared polygons 0 of 23100 (randsimple-40-1) and
-  272 of 193500 (srpg_iso_aligned0000199, an orthogonal one: collinear walls) were
-  undecided, and no decided row differed from GEOS (tests/geometry/test_fan.py checks
+  random and vertex-anchored fans of the shared polygons 0 of 23100 (randsimple-40-1,
+  0.14 us per segment against GEOS's 1.53) and 20 of 193500 (srpg_iso_aligned0000199, an
+  orthogonal one: collinear walls; 0.18 against 2.26 us) were undecided (272 before the
+  bounding-box test), and no decided row differed from GEOS (tests/geometry/test_fan.py checks
   the equality on generated polygons, orthogonal and collinear ones included).
 
 The grown polygon of :func:`~proute.geometry.batch.grown_polygon` puts every boundary
@@ -94,7 +97,17 @@ def _segment(px: float, py: float, bx: float, by: float, cx, cy, dx, dy, side) -
     if ux == 0.0 and uy == 0.0:
         return 1  # a point: x itself, interior
     unsure = False
+    lo_x = min(px, bx)
+    hi_x = max(px, bx)
+    lo_y = min(py, by)
+    hi_y = max(py, by)
     for e in range(cx.shape[0]):
+        # an edge whose bounding box is disjoint from the segment's cannot touch it
+        # (exact comparisons of input coordinates)
+        if (cx[e] < lo_x and dx[e] < lo_x) or (cx[e] > hi_x and dx[e] > hi_x):
+            continue
+        if (cy[e] < lo_y and dy[e] < lo_y) or (cy[e] > hi_y and dy[e] > hi_y):
+            continue
         # the edge's ends against the line x -> b: orient(x, b, c) and orient(x, b, d)
         left = ux * (cy[e] - py)
         right = uy * (cx[e] - px)
