@@ -158,12 +158,13 @@ class LeanTrack:
     ``downstream`` instead: a step is a pure function of the request, so the app answers it
     again from scratch with FastAPI's validation and the service's exception handlers,
     and every error body, status and log line is the one the app gives. Errors cost two
-    attempts; answers cost none of the seven middleware layers and FastAPI's router.
+    attempts; answers cost none of the middleware layers (each with its ``send`` wrapper)
+    and FastAPI's router.
 
-    Why: measured in-process (ASGI calls, no sockets, the 40-vertex benchmark plan's
-    recorded steps, median of 3) the whole app cost ~345 us per request as an innermost
-    middleware and ~295 us in front of the stack; the per-layer ``send`` wrappers, the
-    telemetry and body-limit checks and the exception middleware were the difference.
+    Why: measured in-process (ASGI calls, no sockets, the 1600 recorded steps of the
+    40-vertex benchmark plan, three alternating passes each in one process) the whole app
+    cost 140-146 us per request (mean) through this path and 205-210 us through the stack
+    (the route's own lean handler behind the middleware).
 
     Parameters
     ----------
@@ -210,22 +211,25 @@ class LeanTrack:
             await self.downstream(scope, receive, send)
             return
         start = time.perf_counter()
-        raw = await _read_body(receive)
+        try:
+            raw = await _read_body(receive)
+        except ClientDisconnect:
+            return  # the client left before its body arrived: nobody to answer
         rid = request_id(scope)
         scope[REQUEST_ID_KEY] = rid  # a replayed request keeps it
         token = set_request_id(rid)
         try:
             state = self.app.state
             out = await _track(TrackRequest.model_validate_json(raw), state.cache, state.signer)
+            payload: bytes | None = to_json(out, inf_nan_mode="null")
         except Exception:
-            out = None
+            payload = None
         finally:
             reset_request_id(token)
-        if out is None:
+        if payload is None:
             # the app answers it again, with its own validation and handlers
             await self.downstream(scope, _replay(raw, receive), send)
             return
-        payload = to_json(out, inf_nan_mode="null")
         await send(
             {
                 "type": "http.response.start",

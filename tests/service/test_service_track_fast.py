@@ -181,3 +181,28 @@ def test_unexpected_error_is_a_500_naming_the_request_id(monkeypatch) -> None:
                         assert detail["request_id"] == given
 
     asyncio.run(scenario())
+
+
+def test_a_client_gone_before_its_body_is_not_answered() -> None:
+    """http.disconnect while the lean path reads the body: nothing sent, nothing raised."""
+    downstream_calls: list[Any] = []
+
+    async def downstream(scope: dict[str, Any], receive: Any, send: Any) -> None:
+        downstream_calls.append(scope)
+
+    lean = LeanTrack(None, downstream, lambda: 1000)
+    scope = {
+        "type": "http",
+        "path": "/track",
+        "method": "POST",
+        "headers": [(b"content-type", b"application/json"), (b"content-length", b"10")],
+    }
+
+    async def receive() -> dict[str, Any]:
+        return {"type": "http.disconnect"}
+
+    async def send(message: dict[str, Any]) -> None:
+        raise AssertionError("nothing may be sent to a client that left")
+
+    asyncio.run(lean(scope, receive, send))
+    assert downstream_calls == []
