@@ -63,8 +63,9 @@ def _locate(px: float, py: float, cx, cy, dx, dy, side) -> int:  # type: ignore[
 
     ``side[e]`` is the exact sign of orient(c_e, d_e, x) (+1 left, -1 right) or 0 when
     the filter fails. Crossing number with the half-open rule ``(c_y > y) != (d_y > y)``
-    (exact comparisons); an edge straddling x's horizontal line whose side is undecided
-    makes x undecided.
+    (exact comparisons); x is undecided when an edge's side is undecided and the edge
+    straddles x's horizontal line or its bounding box holds x (x may be on the boundary:
+    the count alone would call a point of a horizontal edge inside or outside).
     """
     if not (np.isfinite(px) and np.isfinite(py)):
         return -1
@@ -77,6 +78,10 @@ def _locate(px: float, py: float, cx, cy, dx, dy, side) -> int:  # type: ignore[
             side[e] = 1 if det > 0.0 else -1
         else:
             side[e] = 0
+            if min(cx[e], dx[e]) <= px <= max(cx[e], dx[e]) and (
+                min(cy[e], dy[e]) <= py <= max(cy[e], dy[e])
+            ):
+                return -1  # x may lie on this edge (a horizontal one escapes the count)
         if (cy[e] > py) != (dy[e] > py):
             if side[e] == 0:
                 return -1

@@ -11,6 +11,8 @@ fans and must appear where they should (a target on the grown boundary).
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 import shapely
@@ -97,3 +99,26 @@ def test_points_outside_and_non_finite_points() -> None:
         coords[:, 1] = targets
         with np.errstate(invalid="ignore"):  # GEOS's linestrings warn on NaN
             assert np.array_equal(fan.sees(x, targets), covers_segments(fan.grown, coords))
+
+
+def test_points_on_horizontal_and_vertical_grown_edges_are_left_to_geos() -> None:
+    """x exactly on the grown boundary (an axis-parallel edge): GEOS decides every row."""
+    env = Environment([[0, 0], [4, 0], [4, 2], [2, 2], [2, 4], [0, 4]])
+    fan = FanSight(env.geodesic.grown)
+    ring = np.asarray(fan.grown.exterior.coords)
+    targets = np.array([[1.0, 1.0], [3.0, 1.0], [1.0, 3.0], [0.5, 0.5], [3.9, 1.9]])
+    checked = 0
+    for c, d in itertools.pairwise(ring):
+        if c[0] != d[0] and c[1] != d[1]:
+            continue
+        x = 0.5 * (c + d)
+        coords = np.empty((len(targets), 2, 2))
+        coords[:, 0] = x
+        coords[:, 1] = targets
+        codes = _fan(
+            float(x[0]), float(x[1]), targets[:, 0].copy(), targets[:, 1].copy(), *fan._edges
+        )
+        assert (codes < 0).all()
+        assert np.array_equal(fan.sees(x, targets), covers_segments(fan.grown, coords))
+        checked += 1
+    assert checked >= 4
