@@ -26,10 +26,20 @@ from tests.scenes import SCENE_NAMES, SCENES, SHARED_POLYGONS, load_polygon_file
 from tests.strategies import simple_polygons
 
 
-def _check_fans(env: Environment, rng: np.random.Generator, fans: int) -> tuple[int, int]:
-    """Compare every fan with GEOS; returns (rows, undecided rows)."""
+def _check_fans(
+    env: Environment, rng: np.random.Generator, fans: int, grown_boundary: bool = True
+) -> tuple[int, int]:
+    """Compare every fan with GEOS; returns (rows, undecided rows).
+
+    Points: :func:`probe_points`, and with ``grown_boundary`` the vertices and edge
+    midpoints of the grown polygon itself (its boundary, where the kernel must hand over
+    to GEOS: most rows touching it are undecided by design).
+    """
     fan = FanSight(env.geodesic.grown)
+    ring = np.asarray(fan.grown.exterior.coords)
     pts = probe_points(env, rng, 60)
+    if grown_boundary:
+        pts = np.vstack([pts, ring[:-1], 0.5 * (ring[:-1] + ring[1:])])
     rows = 0
     for i in rng.choice(len(pts), size=min(fans, len(pts)), replace=False):
         x = pts[i]
@@ -64,8 +74,10 @@ def test_fan_matches_geos_on_shared_polygons(path: str) -> None:
     if not (SHARED_POLYGONS / path).is_file():
         pytest.skip(f"../shared/polygons/{path} is not beside the repository")
     vertices = load_polygon_file(SHARED_POLYGONS / path)
-    rows, undecided = _check_fans(Environment(vertices), np.random.default_rng(7), fans=40)
+    env = Environment(vertices)
+    rows, undecided = _check_fans(env, np.random.default_rng(7), fans=40, grown_boundary=False)
     assert undecided <= 0.01 * rows  # the filter decides nearly every row itself
+    _check_fans(env, np.random.default_rng(8), fans=20)
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
