@@ -1604,10 +1604,11 @@ def _choose_urgent(
     :func:`_choose_urgent_reference` compiled (:func:`_urgent_kernel`, over the flat rows
     of :meth:`TrackingContext.urgent_table`): the same IEEE operations on the same values
     in the same order, hence the same choice (tests/test_tracking_vectorised.py checks it
-    on every plan of tests/data/tracking_losses.json). Why: a 40-vertex plan's step has
-    ~50 candidate ends, and the Python loop over them was ~20 % of a /track request after
-    the geometry went compiled (issue 6); an inlined Python loop (~0.6 us per candidate)
-    and a numpy form (~40 us fixed) were tried before and are gone.
+    on every plan of tests/data/tracking_losses.json). Why: on the 40-vertex bench plan a
+    step has ~110 candidate (pair, end) rows, and once the sight tests were compiled the
+    Python loop over them had the largest self time of a step under cProfile (112 of 651
+    ms over 1600 recorded steps; issue 6). An inlined Python loop (~0.6 us per candidate)
+    and a numpy form (~40 us fixed) came before and are gone.
     """
     if not candidates:
         return None
