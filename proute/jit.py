@@ -4,7 +4,7 @@
 numba's user-wide cache directory (``NUMBA_CACHE_DIR`` when set), and *raises* at
 decoration, that is at import, when neither is writable (a read-only install under a
 user without a home: the Docker image's runtime user, for one). :func:`njit` then
-compiles without a disk cache instead: the same machine code, ~1 s more at the first
+compiles without a disk cache instead: the same machine code, ~1.3 s more at the first
 call of each process (the service pays it at start-up, :func:`proute.tracking.warm_up`).
 
 ``error_model="numpy"``: a float division by zero gives inf or nan as in numpy (numba's

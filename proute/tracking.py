@@ -1766,10 +1766,10 @@ def warm_up() -> None:
     """Compile (or load from numba's cache) the step's kernels now, not on a first request.
 
     The line-of-sight fan (:func:`proute.geometry.fan.warm_up`), :func:`_urgent_kernel` and
-    :func:`_pocket_distances_kernel`,
-    called with the argument types a step uses (C-contiguous float64 and int64 arrays,
-    Python floats), so no other specialisation is compiled later. A cold compile takes
-    ~1-2 s; a cached one loads in well under a second.
+    :func:`_pocket_distances_kernel`, called with the argument types a step uses
+    (C-contiguous, writable float64 and int64 arrays, Python floats), so no other
+    specialisation is compiled later. A cold compile takes ~1.3 s (with the RRT's,
+    :func:`proute.rrt.warm_up`); a cached one ~0.17 s.
     """
     fan_warm_up()
     floats = np.zeros(2)

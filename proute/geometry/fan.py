@@ -31,10 +31,10 @@ contact of a segment of P strictly inside it (by eps), so the filter almost neve
 on the segments tracking asks about.
 
 Why numba (a dependency since issue 6): the test is two nested loops over ~40-200 edges
-and ~30 targets; written with numpy it costs ~50 us per fan in small-array calls (no
-better than GEOS), in pure Python milliseconds. :func:`proute.jit.njit` compiles once per
-machine (~1.2 s for this module and the urgent rule together, then ~0.15 s to load the
-disk cache) and :func:`warm_up` lets the service pay that at start-up, not on a request.
+and ~30 targets; a numpy form was estimated at ~50 us per fan in small-array calls (no
+better than GEOS; not written), pure Python would take milliseconds. :func:`proute.jit.njit`
+compiles once per machine (all of proute's kernels: ~1.3 s cold, ~0.17 s from the disk
+cache) and :func:`warm_up` lets the service pay that at start-up, not on a request.
 """
 
 from __future__ import annotations
