@@ -24,7 +24,7 @@ COPY service ./service
 RUN python -m pip install --no-deps . \
     && useradd --system --uid 10001 --home-dir /app --shell /usr/sbin/nologin proute \
     && mkdir -p /data /app/.numba-cache \
-    && python -c "import proute.tracking as t; t.warm_up()" \
+    && python -c "from proute import rrt, tracking; rrt.warm_up(); tracking.warm_up()" \
     && chown -R proute /data /app/.numba-cache
 
 USER proute
