@@ -244,12 +244,24 @@ def plan(
     grown = grow_rrt(env, seed=rng, options=options, checker=checker)
     t_rrt = time.perf_counter() - t0
     if grown.status != "success":
+        # what to raise, with the other budget's use (a user's next request): the iteration
+        # cap often binds long before the time limit (200000 iterations took ~4 s on
+        # agplib randsimple-500-1, which planned with 2000000)
+        hint = (
+            f"rrt.max_iterations (at most 10000000; this run used {grown.seconds:.1f} s of "
+            f"its {options.time_limit_s:g} s time limit)"
+            if grown.status == "exhausted_iterations"
+            else f"rrt.time_limit_s (this run drew {grown.iterations} of its "
+            f"{options.max_iterations} iterations)"
+        )
         raise PlannerExhausted(
             f"Algorithm 1 stopped ({grown.status}) after {grown.iterations} iterations with "
-            f"{len(grown.unvisited)} essential cut(s) unvisited: {list(grown.unvisited)}",
+            f"{len(grown.unvisited)} essential cut(s) unvisited: {list(grown.unvisited)}; "
+            f"a larger {hint} may reach them",
             unvisited_cuts=list(grown.unvisited),
             iterations=grown.iterations,
             reason=grown.status,
+            seconds=round(grown.seconds, 3),
         )
     iterations = grown.iterations
 

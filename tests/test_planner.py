@@ -107,6 +107,13 @@ def test_planner_exhausted_is_reported_with_unvisited_cuts() -> None:
         plan(SCENES["comb"], seed=0, rrt={"max_iterations": 1, "goal_bias": 0.0})
     assert info.value.code == "planner_exhausted"
     assert info.value.details["unvisited_cuts"]
+    # it names the budget to raise, with the other one's use
+    assert "a larger rrt.max_iterations (at most 10000000" in info.value.message
+    assert info.value.details["seconds"] >= 0.0
+    with pytest.raises(PlannerExhausted) as info:
+        plan(SCENES["comb"], seed=0, rrt={"time_limit_s": 1e-9, "goal_bias": 0.0})
+    assert info.value.details["reason"] == "exhausted_time"
+    assert "a larger rrt.time_limit_s (this run drew" in info.value.message
 
 
 def test_rrt_exhaustion_is_a_result_not_an_exception() -> None:
