@@ -197,6 +197,20 @@ _STATE_KEYS = frozenset({"version", "fingerprint", "edge", "t", "intruder", "act
 #: One pair's row of :attr:`TrackingContext._urgent_rows`.
 _UrgentRow = tuple[tuple[tuple[int, int, tuple[int, ...]], ...], float, float]
 
+#: :meth:`TrackingContext._distance_layout`: p, q, q - p, scale, fixed targets, each
+#: pocket's p and q row, each reflex vertex's row (or -1), the rows of ``_reach``.
+_Layout = tuple[
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    IntArray,
+    IntArray,
+    IntArray,
+    FloatArray,
+]
+
 #: :meth:`TrackingContext.urgent_table`: the flat rows of :func:`_urgent_kernel` (pair,
 #: end, lo, hi, ids, core, far, base, step), arrays.
 _UrgentTable = tuple[NDArray[Any], ...]
@@ -296,7 +310,7 @@ class TrackingContext:
     _fixed_points: FloatArray = field(init=False, repr=False)
     _chord_end_rows: IntArray = field(init=False, repr=False)
     _reflex_rows: IntArray = field(init=False, repr=False)
-    _layouts: dict[bytes, tuple[Any, ...]] = field(init=False, repr=False)
+    _layouts: dict[bytes, _Layout] = field(init=False, repr=False)
     _vertex_list: list[list[float]] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -543,7 +557,7 @@ class TrackingContext:
         return self._compute_distances_batched(x, inside, layout)
 
     def _compute_distances_batched(
-        self, x: FloatArray, inside: NDArray[np.bool_], layout: tuple[Any, ...]
+        self, x: FloatArray, inside: NDArray[np.bool_], layout: _Layout
     ) -> FloatArray:
         """:meth:`_compute_distances` with numpy and one batch of sight tests.
 
@@ -598,7 +612,7 @@ class TrackingContext:
         legs[inside] = 0.0
         return legs
 
-    def _distance_layout(self, ids: IntArray) -> tuple[Any, ...]:
+    def _distance_layout(self, ids: IntArray) -> _Layout:
         """The ``ids``-only terms of :meth:`_compute_distances`, memoised per ``ids``.
 
         (p, q, q - p, _project_many's denominator, the distinct chord ends (rows of the

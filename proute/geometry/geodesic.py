@@ -182,11 +182,17 @@ class GeodesicIndex:
         self._edge_before: FloatArray = self._before - self.points
         self._edge_after: FloatArray = self._after - self.points
         # contiguous columns (x, y of the points, before-edges, after-edges) for the
-        # per-query kernel of small polygons
-        self._columns: tuple[FloatArray, ...] = tuple(
-            np.ascontiguousarray(col)
-            for arr in (self.points, self._edge_before, self._edge_after)
-            for col in arr.T
+        # per-query kernel of small polygons and tracking's compiled pocket distances
+        col = np.ascontiguousarray
+        self._columns: tuple[
+            FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray
+        ] = (
+            col(self.points[:, 0]),
+            col(self.points[:, 1]),
+            col(self._edge_before[:, 0]),
+            col(self._edge_before[:, 1]),
+            col(self._edge_after[:, 0]),
+            col(self._edge_after[:, 1]),
         )
         self._sights: dict[bytes, _PointSight] = {}
         self._chords: dict[bytes, ChordDistances] = {}
