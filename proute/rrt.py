@@ -232,9 +232,7 @@ class ValidityChecker:
             for i in range(lo[k, 0], hi[k, 0] + 1):
                 for j in range(lo[k, 1], hi[k, 1] + 1):
                     buckets.setdefault((i, j), []).append(k)
-        self._buckets = {key: np.array(v, dtype=np.int64) for key, v in buckets.items()}
-        self._empty = np.zeros(0, dtype=np.int64)
-        # the same buckets as one CSR table for _blocked_kernel: cell (i, j) holds
+        # one CSR table: cell (i, j) holds the edges
         # _cell_edges[_cell_start[i * ny + j] : _cell_start[i * ny + j + 1]]
         ny = self._shape[1]
         cells = sorted(buckets, key=lambda key: key[0] * ny + key[1])
@@ -248,49 +246,10 @@ class ValidityChecker:
         self._qx, self._qy = env.ends[:, 0].copy(), env.ends[:, 1].copy()
         self._ex, self._ey = self._qx - self._px, self._qy - self._py
         self._elen = np.hypot(self._ex, self._ey)
-
-    def clearance(self, point: FloatArray) -> float:
-        """Lower bound of the distance from an interior point to the boundary."""
-        d, _ = self._samples.query(point)
-        return max(0.0, float(d) - self._slack)
-
-    def _candidates(self, a: FloatArray, b: FloatArray) -> NDArray[np.int64]:
-        eps, cell = self.env.eps, self._cell
-        ox, oy = self._origin
-        ax, ay, bx, by = float(a[0]), float(a[1]), float(b[0]), float(b[1])
-        i0 = max(math.floor((min(ax, bx) - eps - ox) / cell), 0)
-        i1 = min(math.floor((max(ax, bx) + eps - ox) / cell), self._shape[0] - 1)
-        j0 = max(math.floor((min(ay, by) - eps - oy) / cell), 0)
-        j1 = min(math.floor((max(ay, by) + eps - oy) / cell), self._shape[1] - 1)
-        buckets = self._buckets
-        parts = [
-            buckets[key]
-            for i in range(i0, i1 + 1)
-            for j in range(j0, j1 + 1)
-            if (key := (i, j)) in buckets
-        ]
-        if not parts:
-            return self._empty
-        return parts[0] if len(parts) == 1 else np.concatenate(parts)
-
-    def segment_valid(self, a: FloatArray, b: FloatArray, clearance_a: float) -> bool:
-        """Whether [a, b] lies in P, given a's clearance (a must be in P)."""
-        return self.blocked_at(a, b, clearance_a) is None
-
-    def blocked_at(self, a: FloatArray, b: FloatArray, clearance_a: float) -> float | None:
-        """None if [a, b] lies in P, else a parameter t in [0, 1] where it first fails.
-
-        ``t`` is the first proper crossing of an edge when there is one (so [a, a + s (b -
-        a)] for s < t misses those edges), else 0.
-        """
-        code, t = _blocked_kernel(
-            float(a[0]),
-            float(a[1]),
-            float(b[0]),
-            float(b[1]),
-            float(clearance_a),
-            self.env.eps,
-            self._cell,
+        # _blocked_kernel's arguments after the segment and clearance, built once
+        self._grid = (
+            float(env.eps),
+            float(self._cell),
             float(self._origin[0]),
             float(self._origin[1]),
             self._shape[0],
@@ -304,6 +263,42 @@ class ValidityChecker:
             self._ex,
             self._ey,
             self._elen,
+        )
+
+    def clearance(self, point: FloatArray) -> float:
+        """Lower bound of the distance from an interior point to the boundary."""
+        d, _ = self._samples.query(point)
+        return max(0.0, float(d) - self._slack)
+
+    def _candidates(self, a: FloatArray, b: FloatArray) -> NDArray[np.int64]:
+        """Edges listed in the grid cells under [a, b]'s box (grown by eps), with repeats."""
+        eps, cell = self.env.eps, self._cell
+        ox, oy = self._origin
+        ax, ay, bx, by = float(a[0]), float(a[1]), float(b[0]), float(b[1])
+        i0 = max(math.floor((min(ax, bx) - eps - ox) / cell), 0)
+        i1 = min(math.floor((max(ax, bx) + eps - ox) / cell), self._shape[0] - 1)
+        j0 = max(math.floor((min(ay, by) - eps - oy) / cell), 0)
+        j1 = min(math.floor((max(ay, by) + eps - oy) / cell), self._shape[1] - 1)
+        ny, start, edges = self._shape[1], self._cell_start, self._cell_edges
+        parts = [
+            edges[start[i * ny + j] : start[i * ny + j + 1]]
+            for i in range(i0, i1 + 1)
+            for j in range(j0, j1 + 1)
+        ]
+        return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+
+    def segment_valid(self, a: FloatArray, b: FloatArray, clearance_a: float) -> bool:
+        """Whether [a, b] lies in P, given a's clearance (a must be in P)."""
+        return self.blocked_at(a, b, clearance_a) is None
+
+    def blocked_at(self, a: FloatArray, b: FloatArray, clearance_a: float) -> float | None:
+        """None if [a, b] lies in P, else a parameter t in [0, 1] where it first fails.
+
+        ``t`` is the first proper crossing of an edge when there is one (so [a, a + s (b -
+        a)] for s < t misses those edges), else 0.
+        """
+        code, t = _blocked_kernel(
+            float(a[0]), float(a[1]), float(b[0]), float(b[1]), float(clearance_a), *self._grid
         )
         if code == 0:
             return None
