@@ -43,7 +43,7 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 
-from proute.geometry.batch import covers_segments
+from proute.geometry.batch import segments_in_polygon
 from proute.jit import njit
 
 __all__ = ["FanSight", "warm_up"]
@@ -203,10 +203,7 @@ class FanSight:
         """(m,) whether [x, targets[k]] is covered, for a (2,) x and (m, 2) targets."""
         targets = np.asarray(targets, dtype=float)
         if self._edges is None:
-            coords = np.empty((len(targets), 2, 2))
-            coords[:, 0] = x
-            coords[:, 1] = targets
-            return covers_segments(self.grown, coords)
+            return segments_in_polygon(self.grown, x, targets)
         codes = _fan(
             float(x[0]),
             float(x[1]),
@@ -218,10 +215,7 @@ class FanSight:
         unsure = np.nonzero(codes < 0)[0]
         if unsure.size:
             self.undecided += int(unsure.size)
-            coords = np.empty((unsure.size, 2, 2))
-            coords[:, 0] = x
-            coords[:, 1] = targets[unsure]
-            seen[unsure] = covers_segments(self.grown, coords)
+            seen[unsure] = segments_in_polygon(self.grown, x, targets[unsure])
         return seen
 
     def sees_one(self, a: FloatArray, b: FloatArray) -> bool:
@@ -233,9 +227,7 @@ class FanSight:
         if code >= 0:
             return bool(code)
         self.undecided += self._edges is not None
-        coords = np.empty((1, 2, 2))
-        coords[0, 0], coords[0, 1] = a, b
-        return bool(covers_segments(self.grown, coords)[0])
+        return bool(segments_in_polygon(self.grown, a, b)[0])
 
 
 def warm_up() -> None:
