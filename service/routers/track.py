@@ -113,6 +113,14 @@ async def _track(body: TrackRequest, cache: ContextCache, signer: StateSigner) -
     return out
 
 
+async def _answer(body: TrackRequest, state: Any) -> bytes:
+    """The 200 body of a lean request: :func:`_track` serialised by ``to_json``.
+
+    ``state`` is the app's (context cache and state signer). Both lean paths use it.
+    """
+    return to_json(await _track(body, state.cache, state.signer), inf_nan_mode="null")
+
+
 class _LeanTrackRoute(APIRoute):
     """The /track route: the lean path of the module docstring, else FastAPI's handler."""
 
@@ -132,9 +140,8 @@ class _LeanTrackRoute(APIRoute):
                 body = TrackRequest.model_validate_json(raw)
             except ValidationError:
                 return await framework(request)  # FastAPI's own 422 body
-            state = request.app.state
-            out = await _track(body, state.cache, state.signer)
-            return Response(to_json(out, inf_nan_mode="null"), media_type="application/json")
+            payload = await _answer(body, request.app.state)
+            return Response(payload, media_type="application/json")
 
         return handler
 
@@ -219,9 +226,9 @@ class LeanTrack:
         scope[REQUEST_ID_KEY] = rid  # a replayed request keeps it
         token = set_request_id(rid)
         try:
-            state = self.app.state
-            out = await _track(TrackRequest.model_validate_json(raw), state.cache, state.signer)
-            payload: bytes | None = to_json(out, inf_nan_mode="null")
+            payload: bytes | None = await _answer(
+                TrackRequest.model_validate_json(raw), self.app.state
+            )
         except Exception:
             payload = None
         finally:
