@@ -226,31 +226,25 @@ class LeanTrack:
         scope[REQUEST_ID_KEY] = rid  # a replayed request keeps it
         token = set_request_id(rid)
         try:
-            payload: bytes | None = await _answer(
-                TrackRequest.model_validate_json(raw), self.app.state
-            )
+            payload = await _answer(TrackRequest.model_validate_json(raw), self.app.state)
         except Exception:
-            payload = None
-        finally:
             reset_request_id(token)
-        if payload is None:
-            # the app answers it again, with its own validation and handlers
+            # the app answers it again, with its own validation, handlers and request id
             await self.downstream(scope, _replay(raw, receive), send)
             return
-        await send(
-            {
-                "type": "http.response.start",
-                "status": 200,
-                "headers": [
-                    (b"content-length", str(len(payload)).encode("latin-1")),
-                    (b"content-type", b"application/json"),
-                    (b"x-request-id", rid.encode("latin-1")),
-                ],
-            }
-        )
-        await send({"type": "http.response.body", "body": payload})
-        token = set_request_id(rid)
         try:
+            await send(
+                {
+                    "type": "http.response.start",
+                    "status": 200,
+                    "headers": [
+                        (b"content-length", str(len(payload)).encode("latin-1")),
+                        (b"content-type", b"application/json"),
+                        (b"x-request-id", rid.encode("latin-1")),
+                    ],
+                }
+            )
+            await send({"type": "http.response.body", "body": payload})
             log_access(scope, 200, start)
         finally:
             reset_request_id(token)
