@@ -194,9 +194,6 @@ _POCKETS_MEMO = 4096
 _STATE_KEYS = frozenset({"version", "fingerprint", "edge", "t", "intruder", "active", "step"})
 
 
-#: One pair's row of :attr:`TrackingContext._urgent_rows`.
-_UrgentRow = tuple[tuple[tuple[int, int, tuple[int, ...]], ...], float, float]
-
 #: :meth:`TrackingContext._distance_layout`: p, q, q - p, scale, fixed targets, each
 #: pocket's p and q row, each reflex vertex's row (or -1), the rows of ``_reach``.
 _Layout = tuple[
@@ -298,9 +295,6 @@ class TrackingContext:
     _urgent_memo: dict[tuple[int | None, tuple[int, ...]], _UrgentTable] = field(
         init=False, repr=False
     )
-    # Per-pair constants of the urgent rule (urgent_table), as plain Python values:
-    # ((end, the single pocket id or -1, region ids) for both ends, a_i, L - a_j).
-    _urgent_rows: tuple[_UrgentRow, ...] = field(init=False, repr=False)
     # Per-plan constants of _compute_distances (performance only, see there): the chords
     # of all pockets stacked, a table of the distinct fixed sight targets (chord ends and
     # reflex vertices, exact coordinates), each chord end's and reflex vertex's row in it.
@@ -321,19 +315,6 @@ class TrackingContext:
         self._urgent_memo = {}
         self._layouts = {}
         self._vertex_list = self.route.vertices.tolist()
-        # `pair.length - a_j` is evaluated left to right in the reference form too, so the
-        # precomputed difference is the same float
-        self._urgent_rows = tuple(
-            (
-                tuple(
-                    (end, region[0] if len(region) == 1 else -1, region)
-                    for end, region in enumerate(pair.regions)
-                ),
-                float(pair.cores[0]),
-                float(pair.length - pair.cores[1]),
-            )
-            for pair in self.pairs
-        )
         self._chords = np.array([p.chord for p in self.pockets], dtype=float).reshape(-1, 2, 2)
         # _project_many's per-chord terms q - p and where(|q - p|^2 > 0, |q - p|^2, 1),
         # elementwise, so the same floats as computed there for a subset of the chords
@@ -702,7 +683,9 @@ class TrackingContext:
         ends_of = None if edge is None else self._edge_ends[edge]
         rows: list[tuple[int, int, tuple[int, ...], float, float, float, int]] = []
         for q in candidates:
-            ends, a_i, far = self._urgent_rows[q]
+            pair = self.pairs[q]
+            # `pair.length - a_j` left to right, as the reference form evaluates it
+            a_i, far = float(pair.cores[0]), float(pair.length - pair.cores[1])
             base, step = 0.0, 0
             if ends_of is not None:
                 position = self.path_index[q]
@@ -716,7 +699,7 @@ class TrackingContext:
                     base = cum[kb]
                 else:  # not reachable: candidates pass through the guard's position
                     raise InvalidState(f"pair path {q} does not pass through edge {edge}")
-            for end, _single, region in ends:
+            for end, region in enumerate(pair.regions):
                 rows.append((q, end, tuple(region), a_i, far, base, step))
         sizes = np.array([len(row[2]) for row in rows], dtype=np.int64)
         hi = np.cumsum(sizes)
