@@ -26,17 +26,55 @@ Let rho = v'/v_I and, for an end e of a pair (i, j), d_e(x) = d(x, R'_ij(p_e)).
    of a step are the pair paths through the guard's position: through the interior of its
    edge, or, when the guard is at a tree vertex (within ``eps``; e.g. a branching
    vertex), through that vertex, whichever edge the state names.
-2. *Selection* (``rule``). ``"paper"``: an end e is approached when d_e(x_I(t)) -
-   d_e(x_I(t+)) > eps; the active (pair, end) is the one with the largest decrease
-   ("fastest approach"); ties go to the smaller d_e(x_I(t+)), then to the lower (pair
-   index, end). ``"urgent"`` (the default, ours): the (pair, end) with the least slack
-   rho d_e(x_I(t+)) - d_tree(x_g, core_e) (decision 7), ties to the faster approach. Why: with the
-   paper's rule the target jumps when the active pair switches, the guard lags behind
-   it, and once the intruder is inside R'_ij(p_i) (d = 0, no longer "approaching") a
-   faster approach to another region takes over, so the guard never goes to p_i; on
-   the comb scene (seed 1, random waypoints, seed 3) LOS is lost at v_g = v' at step 93
-   at the reflex vertex (3, 2). The urgent rule follows the endangered constraint and
-   kept LOS at v_g = v' in every benchmark run (bench/track.py).
+2. *Selection* (``rule``). ``"margin"`` (the default, ours, issue 13). For a route
+   point x and a candidate (pair q, end e) let slack_qe(x) = rho_g d_e(x_I(t+)) -
+   max(0, d_tree(x, core_e)) along gamma_q (decision 7), with rho_g = v_g / v_I (v' by
+   default), and let the *margin* be
+   Phi(x) = min over reflex vertices v of max over the candidate pairs q through x with
+   an end e serving v of slack_qe(x)
+   (+inf for an end whose region is empty: v hides nothing from gamma_q; -inf for a
+   point that no pair path passes). Why Phi >= 0 means line of sight: if v hides x_I
+   from x, then x is outside R(v), so outside every core of v, and x_I lies in the
+   shadow A_v(x), which is inside R'_q(p_v) for *every* pair path q through x (R' is the
+   union of the shadows along gamma_q, SPEC.md section 4), so every slack of v is
+   -d_tree(x, core) < 0. If x lies on some pair path, every reflex vertex v with a
+   representative has one through x: representatives of two vertices lie on two sides
+   of x, so p_v and one of them are on different sides (not argued: a v whose only
+   counterpart beyond x is its own second representative); a pair dropped because both
+   its regions are empty is one along which v hides nothing. So Phi(x) >= 0 implies
+   that x sees x_I. The step: among sampled route points within tree distance
+   v_g dt (:data:`_MARGIN_SAMPLES` per piece, the guard's own point included), go to the
+   one that sees x_I(t+) with the largest Phi, ties to the shorter move, and move only
+   for a gain of more than eps. *Progress*: while the intruder stands still Phi is a
+   fixed function and every move raises it by more than eps, so no position repeats (no
+   two-cycle, no chattering); when it moves by v_I dt every d_e changes by at most
+   v_I dt (geodesic distance is 1-Lipschitz), so Phi at the guard drops by at most
+   v_g dt, and the guard's move of up to v_g dt along a slope of 1 toward the binding
+   core wins that back: a single pair's interval of positions
+   [L - rho d_j, rho d_i] (non-empty since L_ij <= rho D_ij <= rho (d_i + d_j)) moves
+   by at most v' dt per step, which is the paper's argument and the reason v' suffices.
+   The guard loses only where constraints of different pairs pull apart, which is what
+   a bound over pairs cannot see; bench/track.py --adversary measures it.
+   The older rules stay selectable. ``"urgent"``: the (pair, end) with the least slack,
+   the guard walking to that end's target. It chattered (issue 13): its target is the
+   boundary of one constraint's ball, so the guard overshoots the balance point of two
+   opposing constraints by a whole step and the least-slack pair flips every step; and it
+   follows one constraint while ignoring every other, so the guard sat at slack 0 of one
+   ball while another pair's slack ran from +7 to -4 (the adversary's 45-vertex radial
+   polygon, steps 40-150, before LOS was lost for good at step 158, at v', 2 v' and
+   10 v' alike, as its target does not depend on v_g). ``"paper"``: an end e is
+   approached when d_e(x_I(t)) - d_e(x_I(t+)) > eps; the active (pair, end) is the one
+   with the largest decrease ("fastest approach"); ties go to the smaller d_e(x_I(t+)),
+   then to the lower (pair index, end). With the paper's rule the target jumps when the
+   active pair switches, the guard lags behind it, and once the intruder is inside
+   R'_ij(p_i) (d = 0, no longer "approaching") a faster approach to another region
+   takes over, so the guard never goes to p_i; on the comb scene (seed 1, random
+   waypoints, seed 3) LOS is lost at v_g = v' at step 93 at the reflex vertex (3, 2).
+   *Recovery* (``"margin"``): when no point in reach sees x_I(t+) (a start outside the
+   guarantee, v_g below v', noisy positions) the guard walks along the tree toward the
+   nearest route point that sees it and the step says ``recovering``; a guard off every
+   pair path (a pair-free leaf edge: issue 13's frozen guard) walks toward the nearest
+   vertex of a pair path.
 3. *No approached region* (``"paper"`` only). The previous active (pair, end) is kept
    if its path still passes through the guard (the guard keeps converging to its
    target, which moves with the intruder); otherwise the guard holds its position (every constraint
@@ -96,30 +134,26 @@ Algorithm 3 (start) decisions
 The paper's condition (SPEC.md section 10) is d_tree(x_g, p_e) <= rho d_e(x_I(0)) for
 *every* candidate pair and both ends. On many real plans (e.g. agplib randsimple-20-1 and
 officelike simple_40_1, seed 1) no route point meets all of them for any intruder start:
-the tree balls of two far-apart representatives with nearby regions do not meet, so a
-start that insists on the paper's condition answers "no feasible start" always. We
-therefore try three rules in order and report the one used as ``start_rule`` of the
+the tree balls of two far-apart representatives with nearby regions do not meet. We
+therefore try two rules in order and report the one used as ``start_rule`` of the
 :class:`StepResult` (and in its ``to_dict()``, an extra key the API allows):
 
 1. ``"strict"`` (the paper): every candidate pair, both ends. Among the feasible route
    points that see x_I(0) we take the one with the largest slack
    min_e (rho d_e - d_tree(x_g, p_e)) (evaluated on a fine grid of every feasible
    interval plus its ends), then the one nearest to x_I(0).
-2. ``"relaxed_pairs"`` (ours), when no point meets rule 1: only the pairs whose path
-   gamma_ij passes through x_g must satisfy the constraint -- the pairs Algorithm 4 can
-   make active at x_g (the candidates of decision 1: the pair paths through the edge's
-   interior, or through the vertex when x_g is within eps of one). x_g must still see
-   x_I(0). The choice among feasible points is as in rule 1, the slack taken over those
-   pairs only (the exact maximiser of that slack on each visible piece is tried too).
-3. ``"best_slack"`` (ours), when rule 2 also fails: the route point that sees x_I(0)
-   with the largest minimum slack over the pairs through it (negative: some constraint
-   is violated, as little as the grid finds), then the nearest.
+2. ``"margin"`` (ours), when no point meets rule 1: the route point that sees x_I(0)
+   with the largest margin Phi of decision 2 (with v_g / v_I), then the nearest, if that
+   margin is >= 0: for every reflex vertex one pair path through x_g meets its
+   constraint, which implies LOS (decision 2) and is what the margin rule then keeps.
+   Points off every pair path have Phi = -inf and are never chosen.
 
-Only when no route point sees x_I(0) does :func:`start_tracking` raise
-:class:`NoFeasibleStart` (``constraint="visibility"``). ``start_tracking(...,
-strict=True)`` keeps the paper's behaviour (rule 1 only, raising with the failing
-constraint, ``"reachability"`` or ``"visibility"``). Rules 2 and 3 give up the paper's
-guarantee for the pairs not through x_g: the simulator measures what that costs.
+Otherwise :func:`start_tracking` raises :class:`NoFeasibleStart`: ``"visibility"`` when
+no route point sees x_I(0), ``"reachability"`` (with the best point's shortfall) when
+every one that does misses a constraint; the service answers 409. (The ``best_slack``
+rule that used to place the guard anyway, outside every guarantee, lost LOS at step 1
+against issue 13's adversary.) ``start_tracking(..., strict=True)`` keeps the paper's
+behaviour (rule 1 only).
 """
 
 from __future__ import annotations
@@ -153,6 +187,7 @@ if TYPE_CHECKING:
     from proute.pipeline import Plan
 
 __all__ = [
+    "RULES",
     "START_RULES",
     "STATE_VERSION",
     "PairPath",
@@ -167,7 +202,10 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 #: The (pair, end) selection rule of Algorithm 4 used by default (module docstring).
-DEFAULT_RULE = "urgent"
+DEFAULT_RULE = "margin"
+
+#: The selection rules of Algorithm 4 that :func:`track_step` accepts (module docstring).
+RULES = ("margin", "urgent", "paper")
 
 #: Version of the state layout; a state with another version is refused.
 STATE_VERSION = 1
@@ -179,7 +217,7 @@ _JUMP_SLACK = 1e-6
 _START_GRID = 16
 
 #: Algorithm 3's rules, in the order tried (module docstring).
-START_RULES = ("strict", "relaxed_pairs", "best_slack")
+START_RULES = ("strict", "margin")
 
 #: Tree vertices a guard may cross (selecting again at each) within one step.
 _MAX_HOPS = 8
@@ -306,6 +344,11 @@ class TrackingContext:
     _reflex_rows: IntArray = field(init=False, repr=False)
     _layouts: dict[bytes, _Layout] = field(init=False, repr=False)
     _vertex_list: list[list[float]] = field(init=False, repr=False)
+    # The margin rule's lookups (decision 2): per pair and end the reflex vertex served,
+    # as a compact id in [0, _n_vid); per route vertex its incident edges.
+    _end_vid: IntArray = field(init=False, repr=False)
+    _n_vid: int = field(init=False, repr=False)
+    _incident: tuple[tuple[int, ...], ...] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self._edge_ends = tuple((int(a), int(b)) for a, b in self.route.edges.tolist())
@@ -315,6 +358,23 @@ class TrackingContext:
         self._urgent_memo = {}
         self._layouts = {}
         self._vertex_list = self.route.vertices.tolist()
+        reps = self.route.representatives
+        vids: dict[int, int] = {}
+        for rep in reps:
+            vids.setdefault(rep.reflex_vertex, len(vids))
+        self._n_vid = len(vids)
+        self._end_vid = np.array(
+            [
+                [vids[reps[pair.i].reflex_vertex], vids[reps[pair.j].reflex_vertex]]
+                for pair in self.pairs
+            ],
+            dtype=np.int64,
+        ).reshape(-1, 2)
+        incident: list[list[int]] = [[] for _ in range(self.route.n_vertices)]
+        for e, (a, b) in enumerate(self._edge_ends):
+            incident[a].append(e)
+            incident[b].append(e)
+        self._incident = tuple(tuple(x) for x in incident)
         self._chords = np.array([p.chord for p in self.pockets], dtype=float).reshape(-1, 2, 2)
         # _project_many's per-chord terms q - p and where(|q - p|^2 > 0, |q - p|^2, 1),
         # elementwise, so the same floats as computed there for a subset of the chords
@@ -400,26 +460,33 @@ class TrackingContext:
         pairs: list[PairPath] = []
         cache = _region_cache(env, route)
         stars: dict[int, Any] = {}
+        cores: dict[tuple[int, int, int], float | None] = {}
+        # R' of every representative's vertex along the tree path from it to every tree
+        # vertex (a prefix union per root), so a pair costs two lookups, not one union
+        # per edge of its path (the per-(vertex, edge) shadows are cached either way)
+        prefix = [_prefix_unions(route, cache, rep) for rep in reps]
         for i in range(len(reps)):
             for j in range(i + 1, len(reps)):
                 if reps[i].reflex_vertex == reps[j].reflex_vertex:
                     continue
                 if index.path_length(reps[i].vertex, reps[j].vertex) <= env.eps:
                     continue  # v'_ij = 0 (SPEC.md section 7)
-                region_i, region_j, path = _pair_regions(env, route, i, j, cache)
+                region_i = _pockets_of_union(prefix[i][reps[j].vertex])
+                region_j = _pockets_of_union(prefix[j][reps[i].vertex])
                 if not region_i and not region_j:
                     continue  # neither vertex can break LOS on gamma_ij
+                path = index.path(reps[i].vertex, reps[j].vertex)
                 ids = tuple(
                     tuple(_pocket_id(p, pocket_ids, pockets) for p in region)
                     for region in (region_i, region_j)
                 )
                 steps = np.diff(route.vertices[np.asarray(path)], axis=0)
                 cum = np.concatenate(([0.0], np.cumsum(np.hypot(steps[:, 0], steps[:, 1]))))
-                cores = (
-                    _core_length(env, route, reps[i].reflex_vertex, path, cum, stars),
-                    _core_length(env, route, reps[j].reflex_vertex, path[::-1], cum, stars),
+                cores_ij = (
+                    _core_length(env, route, reps[i].reflex_vertex, path, cum, stars, cores),
+                    _core_length(env, route, reps[j].reflex_vertex, path[::-1], cum, stars, cores),
                 )
-                pairs.append(PairPath(i, j, tuple(path), cum, (ids[0], ids[1]), cores))
+                pairs.append(PairPath(i, j, tuple(path), cum, (ids[0], ids[1]), cores_ij))
         edge_of = {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(route.edges.tolist())}
         edge_lists: list[list[int]] = [[] for _ in range(n_edges)]
         vertex_lists: list[list[int]] = [[] for _ in range(n_vertices)]
@@ -754,14 +821,27 @@ def _region_cache(env: Environment, route: Route) -> Any:
     return _EdgeShadows(env, route)
 
 
-def _pair_regions(
-    env: Environment, route: Route, i: int, j: int, cache: Any
-) -> tuple[list[Pocket], list[Pocket], list[int]]:
-    """R'_ij(p_i), R'_ij(p_j) as pocket lists and gamma_ij, via :func:`speeds.pair_regions`."""
-    from proute.speeds import pair_regions
+def _prefix_unions(route: Route, cache: Any, rep: Representative) -> dict[int, Any]:
+    """Per tree vertex u: R' of ``rep``'s reflex vertex along the tree path rep -> u.
 
-    union_i, union_j, path = pair_regions(env, route, i, j, _cache=cache)
-    return _pockets_of_union(union_i), _pockets_of_union(union_j), list(path)
+    The union of the per-edge shadow extremes (``cache``, :class:`speeds.EdgeShadows`) in
+    path order from the representative, as :func:`speeds.pair_regions` forms it for the
+    pair's first end (SPEC.md section 4, union along a path); one walk of the tree.
+    """
+    from proute.geometry.shadows import ShadowUnion
+
+    k = rep.reflex_vertex
+    out: dict[int, Any] = {rep.vertex: ShadowUnion(k)}
+    stack = [rep.vertex]
+    adjacency = route.index.adjacency
+    while stack:
+        a = stack.pop()
+        for b, _ in adjacency[a]:
+            if b in out:
+                continue
+            out[b] = out[a].combine(cache.get(k, cache.edge_id[(min(a, b), max(a, b))]))
+            stack.append(b)
+    return out
 
 
 def _pockets_of_union(union: Any) -> list[Pocket]:
@@ -778,6 +858,7 @@ def _core_length(
     path: Sequence[int],
     cum: FloatArray,
     stars: dict[int, Any],
+    memo: dict[tuple[int, int, int], float | None],
 ) -> float:
     """Tree distance from path[0] along ``path`` over which the path stays in R(v_reflex).
 
@@ -785,6 +866,8 @@ def _core_length(
     casts no shadow (SPEC.md section 4: the closed wedge of R(v)). R(v) is grown by
     eps, the tolerance of :meth:`Environment.in_wedge` (the planner places p(v) on its
     boundary, e.g. on a cut). 0 when path[0] itself is not in R(v) (numerical noise).
+    ``memo`` keeps per (reflex vertex, directed edge) the fraction of the edge from its
+    first end that lies in R(v) (None: not even its first end), shared by all pairs.
     """
     shape = stars.get(reflex)
     if shape is None:
@@ -792,14 +875,17 @@ def _core_length(
     verts = route.vertices
     covered = 0.0
     for k in range(len(path) - 1):
-        pa, pb = verts[path[k]], verts[path[k + 1]]
-        seg = float(np.hypot(*(pb - pa)))
-        pieces = _visible_pieces(shape, pa, pb, 0.0, 1.0)
-        start = [hi for lo, hi in pieces if lo <= 1e-9]
-        if not start:
+        key = (reflex, path[k], path[k + 1])
+        if key in memo:
+            hi = memo[key]
+        else:
+            pa, pb = verts[path[k]], verts[path[k + 1]]
+            pieces = _visible_pieces(shape, pa, pb, 0.0, 1.0)
+            start = [top for lo, top in pieces if lo <= 1e-9]
+            hi = memo[key] = max(start) if start else None
+        if hi is None:
             break
-        hi = max(start)
-        covered += hi * seg
+        covered += hi * float(np.hypot(*(verts[path[k + 1]] - verts[path[k]])))
         if hi < 1.0 - 1e-9:
             break
     return float(min(covered, cum[-1]))
@@ -978,6 +1064,9 @@ class StepResult:
     start_rule
         For a start (Algorithm 3): which rule placed the guard, one of
         :data:`START_RULES` (module docstring); None for a step.
+    recovering
+        The guard's position did not see the intruder, so it moved toward the nearest
+        route point that does (rule ``"margin"``, decision 2) instead of by the margin.
     """
 
     guard: tuple[float, float]
@@ -988,6 +1077,7 @@ class StepResult:
     state: dict[str, Any]
     moved: float = 0.0
     start_rule: str | None = None
+    recovering: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         """The POST /track response body (API.md); a start adds ``start_rule``."""
@@ -998,6 +1088,7 @@ class StepResult:
             "reached": self.reached,
             "active_pair": None if self.active_pair is None else list(self.active_pair),
             "state": self.state,
+            "recovering": self.recovering,
         }
         if self.start_rule is not None:
             out["start_rule"] = self.start_rule
@@ -1016,8 +1107,8 @@ def start_tracking(
 
     x_g(0) is a route point that sees x_I(0) with d_tree(x_g, p_e) <= rho d(x_I(0),
     R'_ij(p_e)) for every candidate pair (i, j) and both ends e (rule ``"strict"``); when
-    no route point meets that, the relaxations ``"relaxed_pairs"`` then ``"best_slack"``
-    of the module docstring are tried. The rule used is the result's ``start_rule``.
+    no route point meets that, rule ``"margin"`` of the module docstring (Phi >= 0). The
+    rule used is the result's ``start_rule``.
 
     Parameters
     ----------
@@ -1026,7 +1117,7 @@ def start_tracking(
     intruder
         x_I(0), a point of P.
     guard_speed
-        Accepted for symmetry with :func:`track_step` (validated, not used: no motion).
+        v_g for rule ``"margin"``'s constraints (rho_g = v_g / v_I); None means v'.
     strict
         Only the paper's rule: raise instead of relaxing.
 
@@ -1046,7 +1137,8 @@ def start_tracking(
     """
     _check_speed(guard_speed)
     x0 = _intruder_point(ctx, intruder)
-    edge, t, start_rule = _feasible_start(ctx, x0, strict=strict)
+    rho = None if guard_speed is None else float(guard_speed) / ctx.intruder_speed
+    edge, t, start_rule = _feasible_start(ctx, x0, strict=strict, rho=rho)
     guard = ctx.point(edge, t)
     state = _make_state(ctx, edge, t, x0, None, 0)
     return StepResult(
@@ -1089,9 +1181,15 @@ def _merge_radii(ends: Sequence[_EndRadii], pair_ids: Sequence[int]) -> dict[int
 
 
 def _feasible_start(
-    ctx: TrackingContext, x0: FloatArray, *, strict: bool = False
+    ctx: TrackingContext, x0: FloatArray, *, strict: bool = False, rho: float | None = None
 ) -> tuple[int | None, float, str]:
-    """Algorithm 3's choice and the rule used (module docstring), or NoFeasibleStart."""
+    """Algorithm 3's choice and the rule used (module docstring), or NoFeasibleStart.
+
+    ``rho`` is v_g / v_I for rule ``"margin"`` (None: v' / v_I); rule ``"strict"`` is the
+    paper's, with v'.
+    """
+    if rho is None:
+        rho = ctx.rho
     env, route = ctx.env, ctx.route
     if len(route.edges) == 0:
         if not ctx.sees(route.vertices[0], x0):
@@ -1131,15 +1229,68 @@ def _feasible_start(
             )
     if strict:
         raise failure
-    for rule in ("relaxed_pairs", "best_slack"):
-        best = _scan_relaxed(ctx, x0, vis, ends, feasible_only=rule == "relaxed_pairs")
-        if best is not None:
-            return best[2], best[3], rule
+    best = _scan_margin(ctx, x0, vis, rho)
+    if best is None:
+        raise NoFeasibleStart(
+            f"no route point sees the intruder at {x0.tolist()}",
+            intruder=x0.tolist(),
+            constraint="visibility",
+        )
+    phi, _, edge, t, binding = best
+    if phi >= -env.eps:
+        return edge, t, "margin"
+    reps = ctx.route.representatives
+    pair = None if binding is None else ctx.pairs[binding[0]]
+    served = None if pair is None else reps[pair.i if binding[1] == 0 else pair.j]
     raise NoFeasibleStart(
-        f"no route point sees the intruder at {x0.tolist()}",
+        f"no route point that sees the intruder at {x0.tolist()} can reach every "
+        "representative before the intruder reaches its region "
+        "(d_tree(x_g, p) <= (v_g/v_I) d(x_I(0), R'(p))): the best point "
+        f"{_pair_of(ctx.point(edge, t))} misses by {-phi:.6g} for the representative of "
+        f"reflex vertex {None if served is None else served.reflex_vertex}",
         intruder=x0.tolist(),
-        constraint="visibility",
+        constraint="reachability",
+        margin=float(phi),
+        pair=None if pair is None else [pair.i, pair.j],
     )
+
+
+def _scan_margin(
+    ctx: TrackingContext, x0: FloatArray, vis: Any, rho: float
+) -> tuple[float, float, int, float, tuple[int, int] | None] | None:
+    """Rule ``"margin"``: the route point that sees x_I(0) with the largest Phi.
+
+    Phi is the margin of decision 2 (:func:`_margin_kernel`): a point where it is >= 0
+    meets, for every reflex vertex, the reachability constraint of at least one pair path
+    through it, which is what the step keeps (and implies LOS: module docstring). Sampled
+    on a grid of :data:`_START_GRID` + 2 points of each visible piece of every edge plus
+    the point nearest to x_I(0); returns ``(phi, distance to x_I(0), edge, t, binding)``
+    of the best (largest Phi, then nearest), or None when no route point sees x_I(0).
+    """
+    eps = ctx.env.eps
+    best: tuple[float, float, int, float, tuple[int, int] | None] | None = None
+    for e, (a, b) in enumerate(ctx._edge_ends):
+        pa, pb = ctx.route.vertices[a], ctx.route.vertices[b]
+        length = ctx._edge_lengths[e]
+        nearest = _edge_parameters(x0[None, :], pa, pb)
+        for t_lo, t_hi in _visible_pieces(vis, pa, pb, 0.0, 1.0):
+            grid = np.unique(
+                np.concatenate(
+                    [np.linspace(t_lo, t_hi, _START_GRID + 2), np.clip(nearest, t_lo, t_hi)]
+                )
+            )
+            for t in grid.tolist():
+                point = pa + t * (pb - pa)
+                if not ctx.sees(point, x0):
+                    continue
+                at_vertex = t * length <= eps or (1.0 - t) * length <= eps
+                candidates = _candidate_pairs(ctx, e, t) if at_vertex else ctx.edge_pairs[e]
+                d0 = ctx.pocket_distances(x0, ctx.pockets_of(candidates))
+                phis, binds = _margin_at(ctx, e, np.array([t]), candidates, d0, rho)
+                cand = (float(phis[0]), float(np.hypot(*(point - x0))), e, t, binds[0])
+                if best is None or (-cand[0], cand[1]) < (-best[0], best[1]):
+                    best = cand
+    return best
 
 
 def _still_start(ctx: TrackingContext, x0: FloatArray) -> tuple[int, float]:
@@ -1279,83 +1430,6 @@ def _scan_strict(
     return best, feasible_somewhere
 
 
-def _scan_relaxed(
-    ctx: TrackingContext,
-    x0: FloatArray,
-    vis: Any,
-    ends: Sequence[_EndRadii],
-    *,
-    feasible_only: bool,
-) -> tuple[float, float, int, float] | None:
-    """Rules ``"relaxed_pairs"`` (``feasible_only``) and ``"best_slack"``.
-
-    The constraints at a route point are those of the pairs through it
-    (:func:`_candidate_pairs`). Returns the best (-slack, dist, edge, t) or None.
-    """
-    route = ctx.route
-    tol = ctx.env.eps
-    merged: dict[tuple[int, ...], dict[int, float]] = {}
-
-    def radii_of(pair_ids: tuple[int, ...]) -> dict[int, float]:
-        found = merged.get(pair_ids)
-        if found is None:
-            found = merged[pair_ids] = _merge_radii(ends, pair_ids)
-        return found
-
-    best: tuple[float, float, int, float] | None = None
-    for e, (a, b) in enumerate(route.edges.tolist()):
-        length = float(route.edge_lengths[e])
-        interior = radii_of(ctx.edge_pairs[e])
-        lo, hi = _interval(ctx, interior, a, b, length) if feasible_only else (0.0, 1.0)
-        if lo > hi:
-            continue
-        pa, pb = route.vertices[a], route.vertices[b]
-        nearest = _edge_parameters(x0[None, :], pa, pb)
-        peak = _slack_peak(ctx, interior, a, b, length)
-        for t_lo, t_hi in _visible_pieces(vis, pa, pb, lo, hi):
-            extra = np.clip(np.concatenate([nearest, [peak]]), t_lo, t_hi)
-            grid = np.unique(
-                np.clip(np.concatenate([np.linspace(t_lo, t_hi, _START_GRID + 2), extra]), lo, hi)
-            )
-            for t in grid.tolist():
-                point = pa + t * (pb - pa)
-                if not ctx.sees(point, x0):
-                    continue
-                radii = radii_of(_candidate_pairs(ctx, e, t))
-                slack = _slack(ctx, radii, a, b, length, t)
-                if feasible_only and slack < -2.0 * tol:
-                    continue  # at a vertex, where more pair paths pass
-                dist = float(np.hypot(*(point - x0)))
-                cand = (-slack, dist, e, t)
-                if best is None or cand < best:
-                    best = cand
-    return best
-
-
-def _slack_peak(
-    ctx: TrackingContext, radii: Mapping[int, float], a: int, b: int, length: float
-) -> float:
-    """The parameter maximising :func:`_slack` on edge (a, b) (concave, piecewise linear).
-
-    On a tree every p_e is beyond one end of the edge, so each term radius - d_tree is
-    A - t L (p_e beyond a) or B + t L (beyond b); the minimum peaks where they cross.
-    """
-    if length <= 0.0 or not radii:
-        return 0.0
-    down, up = math.inf, math.inf
-    for vertex, radius in radii.items():
-        da, db = ctx.tree_distance[a, vertex], ctx.tree_distance[b, vertex]
-        if da <= db:
-            down = min(down, radius - da)
-        else:
-            up = min(up, radius - db - length)
-    if math.isinf(down):
-        return 1.0
-    if math.isinf(up):
-        return 0.0
-    return min(max((down - up) / (2.0 * length), 0.0), 1.0)
-
-
 def _check_balls_meet(ctx: TrackingContext, radii: Mapping[int, float]) -> None:
     """Tree balls meet iff they meet pairwise (subtrees of a tree are Helly, number 2)."""
     items = sorted(radii.items())
@@ -1449,8 +1523,10 @@ def track_step(
     _check_jump(ctx, x_prev, x_new, dt)
     speed = ctx.v_prime if guard_speed is None else float(guard_speed)
     budget = speed * dt
-    if rule not in ("paper", "urgent"):
-        raise InvalidOption(f"rule must be 'paper' or 'urgent', got {rule!r}", field="rule")
+    if rule not in RULES:
+        raise InvalidOption(f"rule must be one of {list(RULES)}, got {rule!r}", field="rule")
+    if rule == "margin" and edge is not None:
+        return _margin_step(ctx, edge, t, x_new, step, budget, speed)
     eps = ctx.env.eps
     moved = 0.0
     chosen: tuple[int, int] | None = None
@@ -1501,6 +1577,40 @@ def track_step(
         active_pair=(pair.i, pair.j),
         state=state_out,
         moved=moved,
+    )
+
+
+def _margin_step(
+    ctx: TrackingContext,
+    edge: int,
+    t: float,
+    x_new: FloatArray,
+    step: int,
+    budget: float,
+    speed: float,
+) -> StepResult:
+    """One step of rule ``"margin"`` (decision 2): :func:`_margin_move`, then the result.
+
+    Phi uses rho_g = v_g / v_I, the guard's real speed (v' by default): the constraint
+    d_tree(x_g, core_e) <= rho_g d_e says that the guard reaches the core before the
+    intruder reaches the region.
+    """
+    rho = speed / ctx.intruder_speed
+    new_edge, new_t, moved, reached, binding, recovering = _margin_move(
+        ctx, edge, t, x_new, budget, rho
+    )
+    guard = ctx.point(new_edge, new_t)
+    state_out = _make_state(ctx, new_edge, new_t, x_new, binding, step + 1)
+    pair = None if binding is None else ctx.pairs[binding[0]]
+    return StepResult(
+        guard=_pair_of(guard),
+        visible=ctx.sees(guard, x_new),
+        target=_pair_of(guard),
+        reached=reached,
+        active_pair=None if pair is None else (pair.i, pair.j),
+        state=state_out,
+        moved=moved,
+        recovering=recovering,
     )
 
 
@@ -1619,6 +1729,24 @@ def _choose_urgent(
 
 
 @njit
+def _row_slack(after, t, length, eps, rho, base, step, core, far, end):  # type: ignore[no-untyped-def]
+    """rho d_e - max(0, d_tree(x_g, core_e)) of one row of :meth:`TrackingContext.urgent_table`.
+
+    ``after`` is d_e(x_I(t+)) (finite); the guard's path coordinate is ``base`` (``step``
+    0) or ``base + (+-t) length``, as :func:`_path_coordinate` computes it.
+    """
+    if step > 0:
+        s_guard = base + t * length
+    elif step < 0:
+        s_guard = base + (-t) * length
+    else:
+        s_guard = base
+    reach = 0.0 if after <= eps else rho * after
+    gap = s_guard - core if end == 0 else far - s_guard
+    return reach - (0.0 if 0.0 > gap else gap)
+
+
+@njit
 def _urgent_kernel(  # type: ignore[no-untyped-def]
     d_new, d_prev, t, length, eps, rho, pair, end, lo, hi, ids, core, far, base, step
 ):
@@ -1648,15 +1776,7 @@ def _urgent_kernel(  # type: ignore[no-untyped-def]
                 before = d_prev[ids[m]]
         if math.isinf(after):
             continue
-        if step[k] > 0:
-            s_guard = base[k] + t * length
-        elif step[k] < 0:
-            s_guard = base[k] + (-t) * length
-        else:
-            s_guard = base[k]
-        reach = 0.0 if after <= eps else rho * after
-        gap = s_guard - core[k] if end[k] == 0 else far[k] - s_guard
-        slack = reach - (0.0 if 0.0 > gap else gap)
+        slack = _row_slack(after, t, length, eps, rho, base[k], step[k], core[k], far[k], end[k])
         approach = after - before
         q = pair[k]
         e = end[k]
@@ -1721,6 +1841,316 @@ def _choose_urgent_reference(
     return None if best is None else (best[2], best[3])
 
 
+# ------------------------------------------------------------- the margin rule
+#: Sample points per reachable piece of the route in one :func:`_margin_move`.
+_MARGIN_SAMPLES = 8
+
+#: Pieces of route (edge parts) explored within one step's reach, at most.
+_MAX_PIECES = 64
+
+
+def _margin_rows(
+    ctx: TrackingContext, edge: int | None, candidates: tuple[int, ...]
+) -> tuple[_UrgentTable, IntArray]:
+    """:meth:`TrackingContext.urgent_table` and each row's reflex-vertex id (compact)."""
+    table = ctx.urgent_table(edge, candidates)
+    if len(table[0]) == 0:
+        return table, np.zeros(0, dtype=np.int64)
+    return table, ctx._end_vid[table[0], table[1]]
+
+
+@njit
+def _margin_kernel(  # type: ignore[no-untyped-def]
+    d_new, ts, length, eps, rho, n_vid, vid, pair, end, lo, hi, ids, core, far, base, step
+):
+    """Phi at each parameter of ``ts`` on one edge, and the row that attains it.
+
+    Phi(x) = min over reflex vertices v of max over the rows (pair q, end e) of v of
+    slack_qe(x) = rho d(x_I, R'_q(p_e)) - max(0, d_tree(x, core_e)), the rows of
+    :meth:`TrackingContext.urgent_table` (same arithmetic as :func:`_urgent_kernel`).
+    A row whose region is empty (a one-ended pair) gives v nothing to hide: +inf. No
+    row at all gives +inf (the caller decides what an unconstrained point means).
+    """
+    out_phi = np.empty(ts.shape[0])
+    out_row = np.empty(ts.shape[0], dtype=np.int64)
+    best_v = np.empty(n_vid)
+    arg_v = np.empty(n_vid, dtype=np.int64)
+    for m in range(ts.shape[0]):
+        t = ts[m]
+        best_v[:] = -np.inf
+        arg_v[:] = -1
+        for k in range(pair.shape[0]):
+            v = vid[k]
+            if lo[k] == hi[k]:
+                slack = np.inf  # the empty end of a one-ended pair: v hides nothing here
+            else:
+                after = d_new[ids[lo[k]]]
+                for r in range(lo[k] + 1, hi[k]):
+                    if d_new[ids[r]] < after:
+                        after = d_new[ids[r]]
+                if math.isinf(after):
+                    slack = np.inf
+                else:
+                    slack = _row_slack(
+                        after, t, length, eps, rho, base[k], step[k], core[k], far[k], end[k]
+                    )
+            if arg_v[v] < 0 or slack > best_v[v]:
+                best_v[v] = slack
+                arg_v[v] = k
+        phi = np.inf
+        row = -1
+        for v in range(n_vid):
+            if arg_v[v] >= 0 and (row < 0 or best_v[v] < phi):
+                phi = best_v[v]
+                row = arg_v[v]
+        out_phi[m] = phi
+        out_row[m] = row
+    return out_phi, out_row
+
+
+def _margin_at(
+    ctx: TrackingContext,
+    edge: int,
+    ts: FloatArray,
+    candidates: tuple[int, ...],
+    d_new: FloatArray,
+    rho: float,
+) -> tuple[FloatArray, list[tuple[int, int] | None]]:
+    """Phi and its binding (pair, end) at parameters ``ts`` of ``edge`` for ``candidates``.
+
+    ``d_new`` holds :meth:`TrackingContext.pocket_distances` of x_I(t+) for (at least) the
+    candidates' pockets. No candidate pair at all (a route piece that no pair path uses,
+    when the plan has pairs) is ``-inf``: no constraint there means no argument that the
+    guard sees the intruder, so such a point is never preferred to one on a pair path.
+    """
+    if not candidates:
+        value = -math.inf if ctx.pairs else math.inf
+        return np.full(len(ts), value), [None] * len(ts)
+    table, vid = _margin_rows(ctx, edge, candidates)
+    length = ctx._edge_lengths[edge]
+    phi, rows = _margin_kernel(d_new, ts, length, ctx.env.eps, rho, ctx._n_vid, vid, *table)
+    pair, end = table[0], table[1]
+    binding = [None if k < 0 else (int(pair[k]), int(end[k])) for k in rows.tolist()]
+    return phi, binding
+
+
+def _reachable_pieces(
+    ctx: TrackingContext, edge: int, t: float, budget: float
+) -> list[tuple[int, float, float, float]]:
+    """Pieces ``(edge, t0, t1, d0)`` of the route within tree distance ``budget``.
+
+    The point at parameter t0 is at tree distance d0 from the guard, t1 at
+    d0 + |t1 - t0| L_edge; t0 is the guard itself or a tree vertex. Explored breadth
+    first from the guard's edge through tree vertices, at most :data:`_MAX_PIECES`.
+    """
+    a, b = ctx._edge_ends[edge]
+    length = ctx._edge_lengths[edge]
+    pieces: list[tuple[int, float, float, float]] = []
+    frontier: list[tuple[int, float, int]] = []  # (vertex, its distance, edge arrived by)
+    for vertex, to_end, t_end in ((a, t * length, 0.0), (b, (1.0 - t) * length, 1.0)):
+        if length <= 0.0 or budget >= to_end:
+            if to_end > 0.0:
+                pieces.append((edge, t, t_end, 0.0))
+            frontier.append((vertex, to_end, edge))
+        else:
+            pieces.append((edge, t, t + math.copysign(budget / length, t_end - t), 0.0))
+    while frontier and len(pieces) < _MAX_PIECES:
+        vertex, dist, came = frontier.pop(0)
+        for nxt in ctx._incident[vertex]:
+            if nxt == came or len(pieces) >= _MAX_PIECES:
+                continue
+            ea, eb = ctx._edge_ends[nxt]
+            other, t0 = (eb, 0.0) if ea == vertex else (ea, 1.0)
+            seg = ctx._edge_lengths[nxt]
+            left = budget - dist
+            if seg <= left:
+                pieces.append((nxt, t0, 1.0 - t0, dist))
+                frontier.append((other, dist + seg, nxt))
+            elif left > 0.0:
+                pieces.append((nxt, t0, t0 + math.copysign(left / seg, 0.5 - t0), dist))
+    return pieces
+
+
+def _margin_candidates(
+    ctx: TrackingContext, edge: int, t: float, budget: float, x_new: FloatArray, rho: float
+) -> list[tuple[float, float, int, float, tuple[int, int] | None]]:
+    """Every sampled reachable point as ``(phi, tree distance, edge, t, binding)``.
+
+    The first entry is the guard's own position (distance 0). Each piece of
+    :func:`_reachable_pieces` contributes :data:`_MARGIN_SAMPLES` points evenly spaced
+    up to its far end (which is included); a point within ``eps`` of a tree vertex is
+    evaluated with the vertex's candidates (:func:`_candidate_pairs`). The region
+    distances of x_I(t+) are computed once, for the union of the groups' pockets.
+    """
+    eps = ctx.env.eps
+    # (edge, candidates, parameters, tree distances) per group of samples
+    groups: list[tuple[int, tuple[int, ...], list[float], list[float]]] = [
+        (edge, _candidate_pairs(ctx, edge, t), [t], [0.0])
+    ]
+    for e, t0, t1, d0 in _reachable_pieces(ctx, edge, t, budget):
+        length = ctx._edge_lengths[e]
+        a, b = ctx._edge_ends[e]
+        inner: tuple[list[float], list[float]] = ([], [])
+        for k in range(1, _MARGIN_SAMPLES + 1):
+            te = t0 + (t1 - t0) * (k / _MARGIN_SAMPLES)
+            dist = d0 + abs(te - t0) * length
+            if te * length <= eps:
+                groups.append((e, ctx.vertex_pairs[a], [te], [dist]))
+            elif (1.0 - te) * length <= eps:
+                groups.append((e, ctx.vertex_pairs[b], [te], [dist]))
+            else:
+                inner[0].append(te)
+                inner[1].append(dist)
+        if inner[0]:
+            groups.append((e, ctx.edge_pairs[e], inner[0], inner[1]))
+    wanted: set[int] = set()
+    for _, candidates, _, _ in groups:
+        wanted.update(ctx.pockets_of(candidates))
+    d_new = ctx.pocket_distances(x_new, sorted(wanted))
+    out: list[tuple[float, float, int, float, tuple[int, int] | None]] = []
+    for e, candidates, ts, dists in groups:
+        phis, binds = _margin_at(ctx, e, np.array(ts), candidates, d_new, rho)
+        for value, dist, te, bind in zip(phis.tolist(), dists, ts, binds, strict=True):
+            out.append((value, dist, e, te, bind))
+    return out
+
+
+def _margin_move(
+    ctx: TrackingContext, edge: int, t: float, x_new: FloatArray, budget: float, rho: float
+) -> tuple[int, float, float, bool, tuple[int, int] | None, bool]:
+    """Rule ``"margin"`` (decision 2): ``(edge, t, moved, reached, binding, recovering)``.
+
+    Among the sampled route points within tree distance ``budget`` (the guard's own
+    position first) the guard goes to the one with the largest Phi (:func:`_margin_kernel`)
+    that sees x_I(t+), ties to the shorter move. While its own position sees x_I(t+) it
+    moves only for a gain of Phi of more than ``eps``. When no point in reach sees
+    x_I(t+) it *recovers* (``recovering``): it moves toward the nearest route point that
+    does (:func:`_nearest_seeing`). A guard off every pair path (Phi = -inf there) with no
+    pair path point in reach moves toward the nearest vertex of one
+    (:func:`_nearest_pair_point`). ``reached``: the move ended inside the reach (the guard
+    is where it wanted to be), not on its boundary.
+    """
+    eps = ctx.env.eps
+    found = _margin_candidates(ctx, edge, t, budget, x_new, rho)
+    here_phi, here_bind = found[0][0], found[0][4]
+    here_sees = ctx.sees(ctx.point(edge, t), x_new)
+    order = sorted(range(1, len(found)), key=lambda k: (-found[k][0], found[k][1], k))
+    for k in order:
+        phi, dist, e, te, bind = found[k]
+        if phi == -math.inf or (here_sees and not phi > here_phi + eps):
+            break
+        if ctx.sees(ctx.point(e, te), x_new):
+            return e, te, dist, dist < budget - eps, bind, False
+    goal: tuple[int, float] | None
+    if here_sees:
+        if here_phi > -math.inf:
+            return edge, t, 0.0, True, here_bind, False
+        goal = _nearest_pair_point(ctx, edge, t)
+        recovering = False
+    else:
+        goal = _nearest_seeing(ctx, edge, t, x_new)
+        recovering = True
+    if goal is None:
+        return edge, t, 0.0, True, here_bind, recovering
+    e, te, moved = _move_toward(ctx, edge, t, goal, budget)
+    return e, te, moved, moved < budget - eps, here_bind, recovering
+
+
+def _tree_gap(ctx: TrackingContext, edge: int, t: float, goal_edge: int, goal_t: float) -> float:
+    """Tree distance from the route point (edge, t) to the route point (goal_edge, goal_t)."""
+    length = ctx._edge_lengths[edge]
+    if goal_edge == edge:
+        return abs(goal_t - t) * length
+    a, b = ctx._edge_ends[edge]
+    c, d = ctx._edge_ends[goal_edge]
+    seg = ctx._edge_lengths[goal_edge]
+    tree = ctx.tree_distance
+    to_c = min(t * length + tree[a, c], (1.0 - t) * length + tree[b, c])
+    to_d = min(t * length + tree[a, d], (1.0 - t) * length + tree[b, d])
+    return float(min(to_c + goal_t * seg, to_d + (1.0 - goal_t) * seg))
+
+
+def _nearest_pair_point(ctx: TrackingContext, edge: int, t: float) -> tuple[int, float] | None:
+    """The route vertex on some pair path nearest (along the tree) to the guard."""
+    best: tuple[float, int, float] | None = None
+    for e, (a, b) in enumerate(ctx._edge_ends):
+        for vertex, te in ((a, 0.0), (b, 1.0)):
+            if ctx.vertex_pairs[vertex]:
+                cand = (_tree_gap(ctx, edge, t, e, te), e, te)
+                if best is None or cand < best:
+                    best = cand
+    return None if best is None else (best[1], best[2])
+
+
+def _nearest_seeing(
+    ctx: TrackingContext, edge: int, t: float, x: FloatArray
+) -> tuple[int, float] | None:
+    """The route point nearest (along the tree) to the guard that sees x, or None.
+
+    The route's pieces inside Vis(x) (SPEC.md section 3; grown by 10 eps as in
+    Algorithm 3), each piece's end nearest to the guard (the tree distance is linear
+    along an edge away from the guard's own edge).
+    """
+    vis = shapely.Polygon(ctx.env.visibility_polygon(x)).buffer(10 * ctx.env.eps)
+    best: tuple[float, int, float] | None = None
+    for e, (a, b) in enumerate(ctx._edge_ends):
+        pa, pb = ctx.route.vertices[a], ctx.route.vertices[b]
+        for t_lo, t_hi in _visible_pieces(vis, pa, pb, 0.0, 1.0):
+            options = [t_lo, t_hi]
+            if e == edge:
+                options.append(min(max(t, t_lo), t_hi))
+            for te in options:
+                cand = (_tree_gap(ctx, edge, t, e, te), e, te)
+                if best is None or cand < best:
+                    best = cand
+    return None if best is None else (best[1], best[2])
+
+
+def _move_toward(
+    ctx: TrackingContext, edge: int, t: float, goal: tuple[int, float], budget: float
+) -> tuple[int, float, float]:
+    """Move along the tree from (edge, t) toward ``goal`` by at most ``budget``.
+
+    Returns the new ``(edge, t)`` and the tree distance moved.
+    """
+    goal_edge, goal_t = goal
+    legs: list[tuple[int, float, float]] = []  # (edge, t from, t to), in order
+    if goal_edge == edge:
+        legs.append((edge, t, goal_t))
+    else:
+        c, d = ctx._edge_ends[goal_edge]
+        seg = ctx._edge_lengths[goal_edge]
+        via_c = _tree_gap(ctx, edge, t, goal_edge, 0.0) + goal_t * seg
+        via_d = _tree_gap(ctx, edge, t, goal_edge, 1.0) + (1.0 - goal_t) * seg
+        entry, t_entry = (c, 0.0) if via_c <= via_d else (d, 1.0)
+        a, b = ctx._edge_ends[edge]
+        length = ctx._edge_lengths[edge]
+        tree = ctx.tree_distance
+        via_a = t * length + tree[a, entry]
+        exit_vertex, t_exit = (a, 0.0) if via_a <= (1.0 - t) * length + tree[b, entry] else (b, 1.0)
+        legs.append((edge, t, t_exit))
+        path = ctx.route.index.path(exit_vertex, entry)
+        for u, w in itertools.pairwise(path):
+            e = _edge_index(ctx, u, w)
+            legs.append((e, 0.0, 1.0) if ctx._edge_ends[e][0] == u else (e, 1.0, 0.0))
+        legs.append((goal_edge, t_entry, goal_t))
+    left = budget
+    moved = 0.0
+    where = (edge, t)
+    for e, t0, t1 in legs:
+        span = abs(t1 - t0) * ctx._edge_lengths[e]
+        if span <= left:
+            left -= span
+            moved += span
+            where = (e, t1)
+            continue
+        frac = left / span if span > 0.0 else 0.0
+        where = (e, t0 + (t1 - t0) * frac)
+        moved += left
+        break
+    return where[0], where[1], moved
+
+
 def _path_coordinate(ctx: TrackingContext, q: int, edge: int | None, t: float) -> float:
     """Tree distance from p_i of the guard, on pair path q (which passes through it)."""
     cum = ctx._cums[q]  # pair q's cum as Python floats (same values)
@@ -1762,9 +2192,10 @@ def _edge_index(ctx: TrackingContext, a: int, b: int) -> int:
 def warm_up() -> None:
     """Compile (or load from numba's cache) the step's kernels now, not on a first request.
 
-    The line-of-sight fan (:func:`proute.geometry.fan.warm_up`), :func:`_urgent_kernel` and
-    :func:`_pocket_distances_kernel`, called with the argument types a step uses
-    (C-contiguous, writable float64 and int64 arrays, Python floats), so no other
+    The line-of-sight fan (:func:`proute.geometry.fan.warm_up`), :func:`_urgent_kernel`,
+    :func:`_margin_kernel` and :func:`_pocket_distances_kernel`, called with the argument
+    types a step uses (C-contiguous, writable float64 and int64 arrays, Python floats), so
+    no other
     specialisation is compiled later. A cold compile takes ~1.3 s (with the RRT's,
     :func:`proute.rrt.warm_up`); a cached one ~0.17 s.
     """
@@ -1798,6 +2229,24 @@ def warm_up() -> None:
         1.0,
         1e-9,
         1.0,
+        ints,
+        ints,
+        ints,
+        ints + 1,
+        ints,
+        floats,
+        floats,
+        floats,
+        ints,
+    )
+    _margin_kernel(
+        floats,
+        floats,
+        1.0,
+        1e-9,
+        1.0,
+        1,
+        ints * 0,
         ints,
         ints,
         ints,

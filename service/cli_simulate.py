@@ -59,6 +59,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def add_simulate_command(subparsers: Any) -> None:
     """Add the ``simulate`` sub-command to an argparse sub-parsers object."""
     from proute.simulate import STRATEGIES
+    from proute.tracking import RULES
 
     p = subparsers.add_parser("simulate", help="simulate an intruder against a plan's guard")
     p.add_argument("plan", metavar="PLAN.json", help="a plan document (proute plan's output)")
@@ -67,7 +68,9 @@ def add_simulate_command(subparsers: Any) -> None:
     p.add_argument("--dt", type=float, default=0.05)
     p.add_argument("--guard-speed", type=float, default=None, help="v_g (default: v')")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--rule", choices=("paper", "urgent"), default=None)
+    p.add_argument(
+        "--rule", choices=RULES, default=None, help="Algorithm 4's selection rule (default: margin)"
+    )
     p.add_argument(
         "--guard",
         choices=("paper", "game"),

@@ -200,6 +200,14 @@ class TrackResponse(_Open):
     reached: bool
     active_pair: list[int] | None
     state: dict[str, Any]
+    recovering: bool = Field(
+        default=False,
+        description=(
+            "true when the guard did not see the intruder and moved toward the nearest route "
+            "point that does (outside the guarantee: a start or speed below v', noisy "
+            "positions); false while it follows the margin rule"
+        ),
+    )
 
 
 class ErrorDetail(_Open):

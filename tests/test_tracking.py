@@ -247,8 +247,30 @@ RANDSIMPLE_20_1 = [
 ]
 
 
-def test_infeasible_strict_start_falls_back_to_relaxed_pairs() -> None:
-    """Only the pairs through x_g constrain the start when the paper's condition fails."""
+def _margin_oracle(ctx: TrackingContext, x: np.ndarray, g: np.ndarray, rho: float) -> float:
+    """Phi of decision 2 at g, from geometry: the pair paths through g (sampled as above),
+    the tree distance from g to each end's representative less its core, per reflex vertex
+    the best pair, the worst vertex."""
+    d = ctx.pocket_distances(x)
+    per_vertex: dict[int, float] = {}
+    for q in _pairs_through(ctx, g):
+        pair = ctx.pairs[q]
+        for end, rep_index in ((0, pair.i), (1, pair.j)):
+            dist = ctx.region_distance(q, end, d)
+            rep = ctx.route.representatives[rep_index]
+            if math.isinf(dist):
+                slack = math.inf
+            else:
+                reach = 0.0 if dist <= ctx.env.eps else rho * dist
+                gap = _tree_distance_to_vertex(ctx, g, rep.vertex) - pair.cores[end]
+                slack = reach - max(gap, 0.0)
+            per_vertex[rep.reflex_vertex] = max(per_vertex.get(rep.reflex_vertex, -math.inf), slack)
+    return min(per_vertex.values(), default=-math.inf)
+
+
+def test_infeasible_strict_start_falls_back_to_margin() -> None:
+    """When the paper's all-pairs condition fails, the start meets the margin rule's
+    per-vertex constraints (Phi >= 0, checked by an oracle), or it is refused (409)."""
     ctx = TrackingContext.from_plan(plan(RANDSIMPLE_20_1, seed=1))
     rng = np.random.default_rng(0)
     rules = []
@@ -257,20 +279,22 @@ def test_infeasible_strict_start_falls_back_to_relaxed_pairs() -> None:
         with pytest.raises(NoFeasibleStart) as info:
             start_tracking(ctx, x, strict=True)
         assert info.value.details["constraint"] in ("reachability", "visibility")
-        r = start_tracking(ctx, x)
+        try:
+            r = start_tracking(ctx, x)
+        except NoFeasibleStart as exc:
+            rules.append(None)
+            assert exc.details["constraint"] in ("reachability", "visibility")
+            continue
         rules.append(r.start_rule)
         g = np.asarray(r.guard)
         assert r.visible and ctx.env.segment_in_polygon(g, x)
         assert r.reached and r.target == r.guard and r.active_pair is None
-        assert r.to_dict()["start_rule"] == r.start_rule
-        if r.start_rule == "relaxed_pairs":
-            assert _min_slack(ctx, x, g, _pairs_through(ctx, g)) >= -1e-7
-        else:
-            assert r.start_rule == "best_slack"
+        assert r.to_dict()["start_rule"] == r.start_rule == "margin"
+        assert _margin_oracle(ctx, x, g, ctx.rho) >= -1e-7
         # the state it returns is a valid start for Algorithm 4
         step = track_step(ctx, r.state, x, dt=0.05)
         assert "start_rule" not in step.to_dict() and step.start_rule is None
-    assert "relaxed_pairs" in rules
+    assert "margin" in rules
 
 
 def _tree_distance_to_vertex(ctx: TrackingContext, point: np.ndarray, vertex: int) -> float:
@@ -295,10 +319,16 @@ def test_no_feasible_start_names_the_constraint(comb: tuple) -> None:
     with pytest.raises(NoFeasibleStart, match="representatives") as info:
         start_tracking(slow, [5.0, 1.0], strict=True)
     assert info.value.details["constraint"] == "reachability"
-    # without strict: no point meets even the pairs through it, the best slack is kept
-    r = start_tracking(slow, [5.0, 1.0])
-    assert r.start_rule == "best_slack" and r.visible
-    assert r.to_dict()["start_rule"] == "best_slack"
+    # without strict: no route point meets the margin rule either, so no false start
+    # (issue 13: a start outside every guarantee lost LOS at step 1); the error names
+    # the best point's shortfall
+    with pytest.raises(NoFeasibleStart, match="misses by") as info:
+        start_tracking(slow, [5.0, 1.0])
+    assert info.value.details["constraint"] == "reachability"
+    assert info.value.details["margin"] < 0
+    # the same start with a guard fast enough for the constraints is accepted
+    r = start_tracking(slow, [5.0, 1.0], guard_speed=10.0)
+    assert r.start_rule in START_RULES and r.visible
 
 
 def test_no_route_point_sees_the_intruder() -> None:
@@ -583,3 +613,31 @@ def test_first_vertex_between() -> None:
     assert _first_vertex_between(cum, 1.0, 1.9, 1e-9) is None  # starts at a vertex
     assert _first_vertex_between(cum, 0.2, 1.0, 1e-9) is None  # ends at one
     assert _first_vertex_between(cum, 0.2, 0.2, 1e-9) is None
+
+
+@pytest.mark.parametrize("scene", ["comb", "spiral"])
+def test_context_regions_equal_the_speed_tables_regions(scene: str) -> None:
+    """The context's prefix unions (one tree walk per representative) give every pair the
+    regions that :func:`proute.speeds.pair_regions` forms edge by edge along gamma_ij."""
+    from proute.speeds import pair_regions
+
+    p = plan(SCENES[scene], seed=1)
+    ctx = TrackingContext.from_plan(p)
+    assert ctx.pairs
+    for pair in ctx.pairs:
+        union_i, union_j, path = pair_regions(p.env, p.route, pair.i, pair.j)
+        assert tuple(path) == pair.vertices
+        for union, ids in ((union_i, pair.regions[0]), (union_j, pair.regions[1])):
+            expected = sorted(
+                (pk.start, pk.end, tuple(map(tuple, np.asarray(pk.chord).tolist())))
+                for pk in union.pockets
+            )
+            got = sorted(
+                (
+                    ctx.pockets[m].start,
+                    ctx.pockets[m].end,
+                    tuple(map(tuple, np.asarray(ctx.pockets[m].chord).tolist())),
+                )
+                for m in ids
+            )
+            assert got == expected
