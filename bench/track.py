@@ -9,22 +9,31 @@ runs every eligible polygon.
 
 Per polygon: ``plan(vertices, seed=1)`` then ``optim.refine(plan, seed=1,
 time_limit_s=--refine-limit)``, then every intruder strategy for ``--steps`` steps at
-v_g = v' and v_g = 0.5 v' with both selection rules of Algorithm 4 (``paper``: fastest
-approach; ``urgent``: least slack, the default), intruder seed ``--seed``. Prints:
+v_g = v' and v_g = 0.5 v' with the selection rules of Algorithm 4 (``paper``: fastest
+approach; ``urgent``: least slack; ``margin``: the default), intruder seed ``--seed``. Prints:
 
 1. per polygon, rule and speed: LOS fraction and first loss step per strategy (a plan with
    v' = 0 is run once: its guard never moves, whatever v_g / v'; v' = inf is skipped);
 2. every loss at v_g = v' in full (polygon, rule, strategy, seed, step, positions);
 3. per polygon and rule: the smallest v_g / v' (bisection to 1/32 on [0, 1], doubling
    above 1 up to 4, ``--bisect-steps`` steps per run) at which no strategy lost LOS;
-4. which rule of Algorithm 3 placed the guard (strict / relaxed_pairs / best_slack), over
+4. which rule of Algorithm 3 placed the guard (strict / margin), over
    all the runs of table 1;
 5. step cost of :func:`proute.tracking.track_step` along the random-waypoints path, p50 /
    p99 in microseconds, wall time (perf_counter_ns) and process CPU time
    (process_time_ns; the machine is shared, so wall p99 includes preemption), for the
    bench polygons and for ``--big`` polygons of about 200 vertices.
 
-Usage: ``.venv/bin/python bench/track.py [--max-n 100] [--per-set 4 | --all] [--jobs 2]``.
+With ``--adversary`` (issue 13) it runs instead the margin racer (``margin_race`` of
+:mod:`proute.simulate`: per step toward the hidden point z with the largest margin
+T_guard(z) - T_intruder(z), with hysteresis) on *every* eligible polygon up to ``--max-n``
+(120 in this mode) with a finite v', ``--adv-steps`` steps, against the default rule
+(``margin``) at v_g = v' (``--adv-seeds`` intruder seeds), 0.9 v' and 0.7 v' (first seed),
+and against the previous default ``urgent`` at v' (first seed) as the baseline of the
+same run. Prints one row per polygon and the share of runs that kept LOS throughout.
+
+Usage: ``.venv/bin/python bench/track.py [--max-n 100] [--per-set 4 | --all] [--jobs 2]``,
+``.venv/bin/python bench/track.py --adversary [--max-n 120] [--jobs 2]``.
 Refined plans are cached in ``--cache`` (JSON plan documents) and per-polygon results in
 ``--results``, so a re-run skips what is done; ``--report-only`` prints the tables of the
 polygons done so far.
@@ -46,7 +55,9 @@ import numpy as np
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "polygons"
 STRATEGIES = ("random_waypoints", "greedy_escape", "worst_pair_shuttle")
-RULES = ("paper", "urgent")
+RULES = ("paper", "urgent", "margin")
+ADVERSARY = "margin_race"
+ADVERSARY_FACTORS = (1.0, 0.9, 0.7)
 FACTORS = (1.0, 0.5)
 #: ~200-vertex polygons for the step-cost target (p99 < 1 ms up to 200 vertices).
 BIG = ("agplib_simplerand/randsimple-200-1.json", "sbgdb_ortho/srpg_iso_aligned0000199.json")
@@ -78,7 +89,9 @@ def pick_polygons(max_n: int, per_set: int | None) -> list[dict]:
 
 
 # ------------------------------------------------------------------------- worker side
-def load_plan(entry_file: str, cache: Path | None, refine_limit: float) -> tuple[Any, dict]:
+def load_plan(
+    entry_file: str, cache: Path | None, refine_limit: float, rrt_limit: float = 20.0
+) -> tuple[Any, dict]:
     """The refined plan's tracking context (cached as a plan document) and plan info."""
     from optim import refine
     from proute.pipeline import plan
@@ -91,7 +104,9 @@ def load_plan(entry_file: str, cache: Path | None, refine_limit: float) -> tuple
         return TrackingContext.from_document(doc), info
     vertices = json.loads((SHARED / entry_file).read_text())["vertices"]
     t0 = time.perf_counter()
-    p = plan(vertices, seed=1)
+    # the RRT's time limit (default 20 s) only matters on a loaded machine: its draws are
+    # seeded, so a larger limit gives the plan an idle machine would give
+    p = plan(vertices, seed=1, rrt={"time_limit_s": rrt_limit})
     t1 = time.perf_counter()
     r = refine(p, seed=1, time_limit_s=refine_limit)
     t2 = time.perf_counter()
@@ -216,6 +231,88 @@ def bench_big(entry_file: str, args: dict) -> dict:
     return out
 
 
+def bench_adversary(entry: dict, args: dict) -> dict:
+    """The margin racer against rule ``margin`` (and ``urgent`` at v'), one polygon."""
+    from proute.errors import ProuteError
+
+    cache = None if args["cache"] is None else Path(args["cache"])
+    out: dict[str, Any] = {"name": entry["name"], "set": entry["set"], "n": entry["n"]}
+    try:
+        ctx, info = load_plan(entry["file"], cache, args["refine_limit"], args["rrt_limit"])
+    except ProuteError as exc:
+        out["error"] = f"plan failed: {exc}"
+        return out
+    out.update(info, pairs=len(ctx.pairs))
+    if not math.isfinite(ctx.v_prime):
+        out["skipped"] = "v' unbounded"
+        return out
+    seeds = args["adv_seeds"]
+    runs = [("margin", 1.0, seed) for seed in seeds]
+    runs += [("margin", f, seeds[0]) for f in ADVERSARY_FACTORS[1:]]
+    runs.append(("urgent", 1.0, seeds[0]))
+    rows = []
+    for rule, factor, seed in runs:
+        t0 = time.perf_counter()
+        try:
+            r = run(ctx, ADVERSARY, factor, args["adv_steps"], rule, seed)
+        except ProuteError as exc:  # e.g. Algorithm 3 finds no start for 200 intruder starts
+            rows.append({"rule": rule, "factor": factor, "seed": seed, "error": str(exc)})
+            continue
+        rows.append(
+            {
+                "rule": rule,
+                "factor": factor,
+                "seed": seed,
+                "los": r.los_fraction,
+                "first_loss": None if r.first_loss is None else r.first_loss["step"],
+                "start_rule": r.start_rule,
+                "seconds": time.perf_counter() - t0,
+            }
+        )
+    out["rows"] = rows
+    return out
+
+
+def report_adversary(results: list[dict]) -> None:
+    """The table of ``--adversary`` (module docstring)."""
+    print("\n## Margin racer: LOS fraction (first loss step)\n")
+    print(
+        "| polygon | set | n | v' | margin 1.0 v' | margin 0.9 v' | margin 0.7 v' | urgent 1.0 v' |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    tally: dict[tuple[str, float], list[bool]] = {}
+    for r in results:
+        if "rows" not in r:
+            note = r.get("error", "") or r.get("skipped", "")
+            print(f"| {r['name']} | {r['set']} | {r['n']} | - | {note} | | | |")
+            continue
+        cells: dict[tuple[str, float], list[str]] = {}
+        for row in r["rows"]:
+            key = (row["rule"], row["factor"])
+            if "error" in row:
+                cells.setdefault(key, []).append("no start")
+                continue
+            tally.setdefault(key, []).append(row["los"] == 1.0)
+            loss = row["first_loss"]
+            cells.setdefault(key, []).append(
+                f"{row['los']:.3f}" + ("" if loss is None else f" ({loss})")
+            )
+        text = [
+            ", ".join(cells.get(key, ["-"]))
+            for key in [("margin", f) for f in ADVERSARY_FACTORS] + [("urgent", 1.0)]
+        ]
+        print(
+            f"| {r['name']} | {r['set']} | {r['n']} | {_f(r.get('v_refined'))} | "
+            + " | ".join(text)
+            + " |"
+        )
+    print("\n| rule | v_g/v' | runs | LOS kept throughout |")
+    print("|---|---|---|---|")
+    for (rule, factor), kept in sorted(tally.items(), key=lambda kv: (kv[0][0], -kv[0][1])):
+        share = 100 * sum(kept) / len(kept)
+        print(f"| {rule} | {factor:.1f} | {len(kept)} | {sum(kept)} ({share:.0f} %) |")
+
+
 # ------------------------------------------------------------------------------ main
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -227,6 +324,7 @@ def main() -> int:
     parser.add_argument("--bisect-steps", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--refine-limit", type=float, default=20.0)
+    parser.add_argument("--rrt-limit", type=float, default=20.0, help="rrt.time_limit_s")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--cache", default="/tmp/proute-track-plans")
     parser.add_argument("--no-big", action="store_true")
@@ -238,7 +336,18 @@ def main() -> int:
     parser.add_argument(
         "--report-only", action="store_true", help="print the tables from --results"
     )
+    parser.add_argument("--adversary", action="store_true", help="the margin racer (issue 13)")
+    parser.add_argument("--adv-steps", type=int, default=1000)
+    parser.add_argument("--adv-seeds", type=int, nargs="+", default=[1, 2])
+    parser.add_argument(
+        "--reverse", action="store_true", help="largest polygons first (a second process)"
+    )
+    parser.add_argument(
+        "--retry-failed", action="store_true", help="run again the polygons whose plan failed"
+    )
     args = parser.parse_args()
+    if args.adversary:
+        return main_adversary(args)
     if not SHARED.is_dir():
         print("shared polygons not found; nothing to do")
         return 0
@@ -292,6 +401,49 @@ def main() -> int:
     return 0
 
 
+def main_adversary(args: argparse.Namespace) -> int:
+    """``--adversary``: every eligible polygon up to ``--max-n`` (default 120 here)."""
+    if not SHARED.is_dir():
+        print("shared polygons not found; nothing to do")
+        return 0
+    max_n = 120 if args.max_n == 100 else args.max_n
+    entries = [e for v in eligible(max_n).values() for e in v]
+    if args.only:
+        entries = [e for e in entries if e["name"] in args.only]
+    entries.sort(key=lambda e: (e["n"], e["name"]))
+    os.makedirs(args.cache, exist_ok=True)
+    store = Path(args.results + "-adversary")
+    store.mkdir(parents=True, exist_ok=True)
+    print(f"{len(entries)} polygons up to {max_n} vertices", flush=True)
+    results, todo = [], []
+    for e in entries:
+        done = store / f"{e['set']}__{e['name']}.json"
+        if done.exists():
+            results.append(json.loads(done.read_text()))
+        elif not args.report_only:
+            todo.append(e)
+        if args.retry_failed and done.exists() and "plan failed" in results[-1].get("error", ""):
+            results.pop()
+            todo.append(e)
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(args.jobs) as pool:
+        order_todo = todo[::-1] if args.reverse else todo
+        futures = [pool.submit(bench_adversary, e, vars(args)) for e in order_todo]
+        for fut in as_completed(futures):
+            res = fut.result()
+            results.append(res)
+            (store / f"{res['set']}__{res['name']}.json").write_text(json.dumps(res))
+            kept = [row.get("los") for row in res.get("rows", [])]
+            print(
+                f"# {res['name']} n={res['n']} {kept} [{time.perf_counter() - t0:.0f}s]", flush=True
+            )
+    order = {e["name"]: k for k, e in enumerate(entries)}
+    report_adversary(
+        sorted((r for r in results if r["name"] in order), key=lambda r: order[r["name"]])
+    )
+    return 0
+
+
 def report(results: list[dict], big: list[dict], seed: int) -> None:
     """Print the tables of the module docstring."""
     print("\n## Plans\n")
@@ -332,11 +484,11 @@ def report(results: list[dict], big: list[dict], seed: int) -> None:
                     f"{loss['step']} | ({g}) | ({i}) | {row['start_rule']} |"
                 )
     print("\n## Smallest v_g / v' without a loss (bisection to 1/32, bisect steps)\n")
-    print("| polygon | paper | urgent |")
-    print("|---|---|---|")
+    print("| polygon | " + " | ".join(RULES) + " |")
+    print("|---|" + "---|" * len(RULES))
     for r in results:
         if "safe" in r:
-            print(f"| {r['name']} | {r['safe']['paper']:.3f} | {r['safe']['urgent']:.3f} |")
+            print(f"| {r['name']} | " + " | ".join(f"{r['safe'][k]:.3f}" for k in RULES) + " |")
     print("\n## Algorithm 3 start rule over the runs of the LOS table\n")
     total: Counter = Counter()
     for r in results:

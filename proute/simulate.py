@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import shortest_path
 
 from proute.errors import InvalidOption, NoFeasibleStart, ProuteError
@@ -52,7 +53,7 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-STRATEGIES = ("random_waypoints", "greedy_escape", "worst_pair_shuttle", "scripted")
+STRATEGIES = ("random_waypoints", "greedy_escape", "worst_pair_shuttle", "margin_race", "scripted")
 
 #: Guard strategies of :func:`simulate`: the paper's Algorithms 3-4, the pursuit game's.
 GUARDS = ("paper", "game", "game_reactive", "game_estimate")
@@ -63,6 +64,10 @@ _START_TRIES = 200
 #: Uniform samples of P for the greedy intruder, and points per reflex-vertex ring.
 _GREEDY_SAMPLES = 400
 _RING_POINTS = 8
+
+#: Route sample points of the margin racer (at most), and its hysteresis in steps of dt.
+_RACE_ROUTE_SAMPLES = 300
+_RACE_HYSTERESIS_STEPS = 2.0
 
 
 # ------------------------------------------------------------------------ navigation
@@ -210,16 +215,7 @@ class _Scripted(_Intruder):
 class _GreedyEscape(_Intruder):
     def __init__(self, nav: Navigator, rng: np.random.Generator) -> None:
         super().__init__(nav, rng)
-        env = nav.env
-        uniform = np.array([random_point(env, rng) for _ in range(_GREEDY_SAMPLES)])
-        rings = [uniform]
-        radius = 0.02 * env.diam
-        angles = np.linspace(0.0, 2 * math.pi, _RING_POINTS, endpoint=False)
-        circle = np.column_stack([np.cos(angles), np.sin(angles)])
-        for k in env.reflex_vertices:
-            ring = env.vertices[k] + radius * circle
-            rings.append(ring[env.contains_points(ring)])
-        self.samples = np.vstack(rings)
+        self.samples = _sample_targets(nav, rng)
         self.legs_table = nav.reflex_to_samples(self.samples)
         self.wander: _RandomWaypoints = _RandomWaypoints(nav, rng)
 
@@ -232,6 +228,103 @@ class _GreedyEscape(_Intruder):
         dist = np.where(hidden, dist, np.inf)
         goal = self.samples[int(np.argmin(dist))]
         self.path = self.nav.path(x, goal)
+        new, self.path, _ = _advance(self.path, budget)
+        return new
+
+
+def _sample_targets(nav: Navigator, rng: np.random.Generator) -> FloatArray:
+    """Uniform points of P plus small rings round every reflex vertex (where LOS breaks)."""
+    env = nav.env
+    uniform = np.array([random_point(env, rng) for _ in range(_GREEDY_SAMPLES)])
+    rings = [uniform]
+    radius = 0.02 * env.diam
+    angles = np.linspace(0.0, 2 * math.pi, _RING_POINTS, endpoint=False)
+    circle = np.column_stack([np.cos(angles), np.sin(angles)])
+    for k in env.reflex_vertices:
+        ring = env.vertices[k] + radius * circle
+        rings.append(ring[env.contains_points(ring)])
+    return np.vstack(rings)
+
+
+class _MarginRace(_Intruder):
+    """The adversary of issue 13: race to the hidden point the guard can see latest.
+
+    Per step, for every sample point z hidden from the guard: T_guard(z) = the tree
+    distance from the guard to the nearest route point that sees z, over v_g, and
+    T_intruder(z) = d(x_I, z) / v_I (geodesic); the intruder walks toward the z with the
+    largest margin T_guard(z) - T_intruder(z) (where it is positive the intruder gets
+    there unseen by a guard that had to walk). Hysteresis: the current goal is kept while
+    its margin is within :data:`_RACE_HYSTERESIS_STEPS` dt of the best (so it does not
+    dither between two goals); with no hidden sample it takes the largest margin over all.
+    Route points are sampled (at most :data:`_RACE_ROUTE_SAMPLES`) and the guard is put
+    at the nearest sample, so T_guard is exact up to the sample spacing.
+    """
+
+    def __init__(
+        self,
+        nav: Navigator,
+        rng: np.random.Generator,
+        ctx: TrackingContext,
+        guard_speed: float,
+        dt: float,
+    ) -> None:
+        super().__init__(nav, rng)
+        env = nav.env
+        self.samples = _sample_targets(nav, rng)
+        self.legs_table = nav.reflex_to_samples(self.samples)
+        self.intruder_speed = ctx.intruder_speed
+        self.guard_speed = guard_speed
+        self.hysteresis = _RACE_HYSTERESIS_STEPS * dt
+        self.goal: int | None = None
+        route = ctx.route
+        if len(route.edges) == 0:
+            points = route.vertices[:1].copy()
+            tree = np.zeros((1, 1))
+        else:
+            spacing = max(route.length / _RACE_ROUTE_SAMPLES, env.eps)
+            nodes: list[FloatArray] = list(route.vertices)
+            links: list[tuple[int, int, float]] = []
+            for (a, b), length in zip(
+                route.edges.tolist(), route.edge_lengths.tolist(), strict=True
+            ):
+                pieces = max(1, min(math.ceil(length / spacing), _RACE_ROUTE_SAMPLES))
+                previous = a
+                for k in range(1, pieces):
+                    nodes.append(
+                        route.vertices[a] + (k / pieces) * (route.vertices[b] - route.vertices[a])
+                    )
+                    links.append((previous, len(nodes) - 1, length / pieces))
+                    previous = len(nodes) - 1
+                links.append((previous, b, length / pieces))
+            points = np.array(nodes)
+            rows, cols, weights = zip(*links, strict=True)
+            graph = coo_matrix((weights, (rows, cols)), shape=(len(points), len(points))).tocsr()
+            tree = shortest_path(graph, method="D", directed=False)
+        self.route_points = points
+        # sees[r, s]: route sample r sees target sample s
+        self.sees = np.array([visible_mask(env, point, self.samples) for point in points])
+        # reach[r, s]: tree distance from route sample r to the nearest route sample seeing s
+        reach = np.full((len(points), len(self.samples)), np.inf)
+        for s in range(len(self.samples)):
+            seeing = np.nonzero(self.sees[:, s])[0]
+            if seeing.size:
+                reach[:, s] = tree[:, seeing].min(axis=1)
+        self.reach = reach
+
+    def step(self, x: FloatArray, guard: FloatArray, budget: float) -> FloatArray:
+        r = int(np.argmin(np.hypot(*(self.route_points - guard).T)))
+        hidden = ~visible_mask(self.nav.env, guard, self.samples)
+        t_guard = self.reach[r] / self.guard_speed if self.guard_speed > 0 else np.inf
+        t_intruder = self.nav.distances_from(x, self.legs_table, self.samples) / self.intruder_speed
+        margin = np.where(np.isfinite(t_intruder), t_guard - t_intruder, -np.inf)
+        if hidden.any():
+            margin = np.where(hidden, margin, -np.inf)
+        best = int(np.argmax(margin))
+        if self.goal is None or margin[self.goal] < margin[best] - self.hysteresis:
+            self.goal = best
+            self.path = None
+        if self.path is None or len(self.path) < 2:
+            self.path = self.nav.path(x, self.samples[self.goal])
         new, self.path, _ = _advance(self.path, budget)
         return new
 
@@ -325,7 +418,12 @@ def _make_intruder(
     rng: np.random.Generator,
     ctx: TrackingContext,
     script: Any,
+    guard_speed: float | None = None,
+    dt: float = 0.05,
 ) -> _Intruder:
+    if strategy == "margin_race":
+        speed = ctx.v_prime if guard_speed is None else float(guard_speed)
+        return _MarginRace(nav, rng, ctx, speed, dt)
     if strategy == "random_waypoints":
         return _RandomWaypoints(nav, rng)
     if strategy == "greedy_escape":
@@ -518,7 +616,7 @@ def simulate(
         )
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     nav = Navigator(ctx.env)
-    agent = _make_intruder(intruder, nav, rng, ctx, script)
+    agent = _make_intruder(intruder, nav, rng, ctx, script, guard_speed, dt)
     result = _first_start(ctx, agent, rng, guard_speed)
     start_rule = result.start_rule
     cap = ctx.v_prime if guard_speed is None else float(guard_speed)
@@ -565,7 +663,7 @@ def _simulate_game(
         )
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     nav = Navigator(ctx.env)
-    agent = _make_intruder(intruder, nav, rng, ctx, script)
+    agent = _make_intruder(intruder, nav, rng, ctx, script, guard_speed, dt)
     if grid is None:
         grid = build_grid(ctx.env, ctx.route, intruder_speed=ctx.intruder_speed)
     policy = GamePolicy(grid, cap, dt=dt, game=game)
