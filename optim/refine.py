@@ -53,7 +53,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -594,6 +594,7 @@ def refine(
     time_limit_s: float = 60.0,
     seed: int | np.random.Generator | None = None,
     options: RefineOptions | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> Plan:
     """Refine a plan's route to lower v' (SPEC.md section 9; issue 4).
 
@@ -613,6 +614,10 @@ def refine(
         Accepted for API symmetry; the method is deterministic (no randomness is drawn).
     options
         Numerical settings, :class:`RefineOptions`.
+    progress
+        Called after every outer iteration with the share of the budget used, in [0, 1]
+        (the larger of iterations / ``max_iterations`` and seconds / ``time_limit_s``);
+        exceptions it raises abort the refinement (a cancelled job).
 
     Returns
     -------
@@ -719,6 +724,9 @@ def refine(
             }
             iteration += 1
             solves.append(record)
+            if progress is not None:
+                spent = (time.perf_counter() - t_start) / time_limit_s
+                progress(min(max(iteration / max(max_iterations, 1), spent), 1.0))
             if not success or z_new is None:
                 record["reason"] = "ipopt failed"
                 delta *= 0.5

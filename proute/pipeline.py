@@ -201,6 +201,7 @@ def plan(
     seed: int | np.random.Generator | None = None,
     intruder_speed: float = 1.0,
     rrt: RRTOptions | Mapping[str, Any] | None = None,
+    progress: Callable[[Stage], None] | None = None,
 ) -> Plan:
     """Plan a p-route: Algorithms 1, 2, representatives, Algorithm 5, speeds (SPEC.md 6-8).
 
@@ -214,6 +215,11 @@ def plan(
         v_I > 0 (speeds scale with it).
     rrt
         :class:`RRTOptions` or a mapping of its fields.
+    progress
+        Called with each :class:`Stage` as it completes (``rrt`` and ``pruned`` together,
+        once the pruned tree's speeds give both their v'); for progress reports of a long
+        plan (the service's jobs, ``proute plan``'s progress bar). Exceptions it raises
+        abort the plan (that is how a cancelled job stops).
 
     Returns
     -------
@@ -236,8 +242,12 @@ def plan(
         )
     options = rrt if isinstance(rrt, RRTOptions) else RRTOptions(**dict(rrt or {}))
     rng, seed_used = _resolve_seed(seed)
+    report = progress or (lambda stage: None)
     if not env.essential_cuts:
-        return _convex_plan(env, seed_used, intruder_speed)
+        convex = _convex_plan(env, seed_used, intruder_speed)
+        for stage in convex.stages:
+            report(stage)
+        return convex
 
     checker = ValidityChecker(env)
     t0 = time.perf_counter()
@@ -271,6 +281,10 @@ def plan(
     iterations += extra
     t_prune = time.perf_counter() - t0
     pruned_speeds = compute_speeds(env, route, intruder_speed=intruder_speed, unserved=unserved)
+    stage_rrt = Stage("rrt", grown.route, pruned_speeds.v_prime, t_rrt)
+    stage_pruned = Stage("pruned", route, pruned_speeds.v_prime, t_prune)
+    report(stage_rrt)
+    report(stage_pruned)
 
     t0 = time.perf_counter()
     simplified = simplify(env, route)
@@ -285,11 +299,9 @@ def plan(
         speeds = compute_speeds(env, simplified, intruder_speed=intruder_speed, unserved=unserved)
     t_simplify = time.perf_counter() - t0
 
-    stages = (
-        Stage("rrt", grown.route, pruned_speeds.v_prime, t_rrt),
-        Stage("pruned", route, pruned_speeds.v_prime, t_prune),
-        Stage("simplified", simplified, speeds.v_prime, t_simplify),
-    )
+    stage_simplified = Stage("simplified", simplified, speeds.v_prime, t_simplify)
+    report(stage_simplified)
+    stages = (stage_rrt, stage_pruned, stage_simplified)
     return Plan(env, simplified, speeds, stages, seed_used, intruder_speed, iterations, unserved)
 
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import logging
 import secrets
+import shutil
+import tempfile
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -21,9 +23,10 @@ from proute import __version__
 from service.contexts import ContextCache
 from service.deps import resolve_settings
 from service.errors import install_error_handlers
+from service.jobs import JobRunner
 from service.logs import RequestIdMiddleware
 from service.middleware import BodyLimitMiddleware
-from service.routers import plans, track, viewer
+from service.routers import jobs, plans, track, viewer
 from service.settings import Settings, get_settings
 from service.state import StateSigner
 from service.store import open_store
@@ -97,6 +100,19 @@ def create_app(settings: Settings | None = None) -> ProuteApp:
         app.state.pool = pool
         app.state.cache = ContextCache(store, resolved.track_cache_size)
         app.state.signer = StateSigner(_signing_key(resolved, store))
+        # progress and cancel files of the plans running in this process (jobs.LocalRun)
+        app.state.workdir = tempfile.mkdtemp(prefix="proute-jobs-")
+        runner = JobRunner(
+            store,
+            pool,
+            app.state.workdir,
+            slots=resolved.workers,
+            lease_s=resolved.job_lease_s,
+            heartbeat_s=resolved.job_heartbeat_s,
+            poll_s=resolved.job_poll_s,
+            max_age_s=resolved.plan_max_age_s,
+        )
+        app.state.runner = runner
         try:
             await pool.warm_up()
             tracking = track._tracking_module()
@@ -104,14 +120,17 @@ def create_app(settings: Settings | None = None) -> ProuteApp:
                 # the step's compiled kernels, before the first /track (numba's cache
                 # makes this a load after the first start on a machine)
                 await run_in_threadpool(tracking.warm_up)
+            runner.start()
             logger.info(
                 "proute service ready",
                 extra={"workers": resolved.workers, "store": resolved.store_url.split("://")[0]},
             )
             yield
         finally:
+            await runner.close()
             pool.close()
             store.close()
+            shutil.rmtree(app.state.workdir, ignore_errors=True)
 
     app = ProuteApp(
         title="proute",
@@ -128,6 +147,7 @@ def create_app(settings: Settings | None = None) -> ProuteApp:
 
     install_error_handlers(app)
     app.include_router(plans.router)
+    app.include_router(jobs.router)
     app.include_router(track.router)
     app.include_router(viewer.router)
     # Outermost last: the request id wraps everything, including 413s. The lean /track
@@ -143,19 +163,26 @@ def create_app(settings: Settings | None = None) -> ProuteApp:
 
     @app.get("/readyz", tags=["operations"], summary="Readiness")
     async def readyz(request: Request) -> JSONResponse:
-        """Store reachable and planning workers up (503 otherwise)."""
+        """Store reachable and planning workers up (503 otherwise); the job queue's counts.
+
+        ``queue``: jobs ``queued`` and ``running`` in the whole store (every replica),
+        and ``running_here`` on this one.
+        """
         state = request.app.state
-        checks: dict[str, str] = {}
+        checks: dict[str, Any] = {}
         try:
-            await run_in_threadpool(state.store.ping)
+            checks["queue"] = await run_in_threadpool(state.store.queue_counts)
             checks["store"] = "ok"
         except Exception as exc:  # any store failure means "not ready"
             checks["store"] = f"error: {type(exc).__name__}"
+            checks["queue"] = None
+        checks["queue_running_here"] = state.runner.running
         checks["workers"] = "ok" if state.pool.healthy() else "down"
-        ready = all(v == "ok" for v in checks.values())
+        ready = checks["store"] == "ok" and checks["workers"] == "ok"
         return JSONResponse(
             {"status": "ready" if ready else "not_ready", **checks},
             status_code=200 if ready else 503,
+            headers=None if ready else {"Retry-After": str(state.settings.retry_after_s)},
         )
 
     return app

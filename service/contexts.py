@@ -63,6 +63,12 @@ class ContextCache:
         while len(self._entries) > self.size:
             self._entries.popitem(last=False)
 
+    def forget(self, plan_id: str) -> None:
+        """Drop a deleted plan (this replica only: others keep theirs until evicted)."""
+        self._entries.pop(plan_id, None)
+        for key in [k for k in self._game if len(k) > 1 and k[1] == plan_id]:
+            self._game.pop(key, None)
+
     def _build(self, plan_id: str, entry: CachedPlan | None, with_context: bool) -> CachedPlan:
         if entry is None:
             raw = self.store.get(plan_id)

@@ -11,12 +11,21 @@ from __future__ import annotations
 from fastapi import Request
 
 from service.contexts import ContextCache
+from service.jobs import JobRunner
 from service.settings import Settings, get_settings
 from service.state import StateSigner
 from service.store import PlanStore
 from service.workers import PlanningPool
 
-__all__ = ["get_cache", "get_pool", "get_settings", "get_signer", "get_store", "resolve_settings"]
+__all__ = [
+    "get_cache",
+    "get_pool",
+    "get_runner",
+    "get_settings",
+    "get_signer",
+    "get_store",
+    "resolve_settings",
+]
 
 
 def resolve_settings(app: object) -> Settings:
@@ -44,3 +53,8 @@ async def get_cache(request: Request) -> ContextCache:
 async def get_signer(request: Request) -> StateSigner:
     """The tracking-state signer."""
     return request.app.state.signer
+
+
+async def get_runner(request: Request) -> JobRunner:
+    """This replica's job-queue consumer."""
+    return request.app.state.runner

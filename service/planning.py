@@ -15,17 +15,29 @@ from __future__ import annotations
 import importlib
 import json
 import math
+import os
 import signal
 import threading
+import time
 import traceback
 from collections.abc import Callable, Mapping
 from types import FrameType, ModuleType
-from typing import Any
+from typing import Any, ClassVar
 
 from proute.errors import OutsidePolygon, PlannerExhausted, ProuteError
 from service.schemas import PlanRequest
 
-__all__ = ["encode_document", "finite", "plan_document", "run_plan_job"]
+__all__ = [
+    "CANCEL_SIGNAL",
+    "ProgressReport",
+    "encode_document",
+    "finite",
+    "plan_document",
+    "run_plan_job",
+]
+
+#: Sent by the server to a planning worker whose job was cancelled (issue 16).
+CANCEL_SIGNAL = signal.SIGUSR1
 
 
 def _optional_module(name: str) -> ModuleType | None:
@@ -100,13 +112,87 @@ def _guard_start(doc: dict[str, Any], start: list[float]) -> None:
     doc["guard_start"] = step.to_dict()["guard"]
 
 
-def plan_document(request: Mapping[str, Any] | PlanRequest) -> dict[str, Any]:
+class ProgressReport:
+    """Turns the pipeline's and the refiner's callbacks into a job's progress (issue 16).
+
+    Each report is ``{"stage", "progress", "stages_done"}``: the stage now running (the
+    names of the plan document's ``stages``, then ``"game"`` and ``"guard_start"``), the
+    share of the work done in [0, 1] (monotone; 1 only when the job is done, which the
+    job's owner records) and ``[{"name", "seconds", "v_prime"}]`` of the finished stages.
+
+    The share is a fixed weight per stage, because the stages' costs are not known in
+    advance: without refinement the RRT usually dominates (rrt 0.6, pruned 0.75,
+    simplified 0.9); with it the refiner's budget does (rrt 0.25, pruned 0.3, simplified
+    0.4, then 0.4 to 0.9 by the refiner's own share of its budget per outer iteration).
+
+    Parameters
+    ----------
+    sink
+        Receives every report (a file write in a worker, a progress bar in the CLI).
+    refine, game
+        Whether those stages will run.
+    """
+
+    _WEIGHTS: ClassVar[dict[bool, dict[str, float]]] = {
+        False: {"rrt": 0.6, "pruned": 0.75, "simplified": 0.9, "refined": 0.9},
+        True: {"rrt": 0.25, "pruned": 0.3, "simplified": 0.4, "refined": 0.9},
+    }
+    _NEXT: ClassVar[dict[str, str]] = {
+        "rrt": "simplified",
+        "pruned": "simplified",
+        "simplified": "refined",
+    }
+
+    def __init__(self, sink: Callable[[dict[str, Any]], None], *, refine: bool, game: bool) -> None:
+        self._sink = sink
+        self._weights = self._WEIGHTS[refine]
+        self._refine, self._game = refine, game
+        self.stage = "rrt"
+        self.progress = 0.0
+        self.stages_done: list[dict[str, Any]] = []
+
+    def _emit(self, stage: str, progress: float) -> None:
+        self.stage = stage
+        self.progress = max(self.progress, min(progress, 0.99))
+        self._sink(
+            {"stage": stage, "progress": self.progress, "stages_done": list(self.stages_done)}
+        )
+
+    def on_stage(self, stage: Any) -> None:
+        """Callback of :func:`proute.pipeline.plan` (a finished ``Stage``)."""
+        v = float(stage.v_prime)
+        self.stages_done.append(
+            {"name": stage.name, "seconds": float(stage.seconds), "v_prime": finite(v)}
+        )
+        following = self._NEXT.get(stage.name, "finish")
+        if following == "refined" and not self._refine:
+            following = "game" if self._game else "finish"
+        self._emit(following, self._weights.get(stage.name, self.progress))
+
+    def on_refine(self, share: float) -> None:
+        """Callback of ``optim.refine``: its share of the budget used after an iteration."""
+        lo, hi = self._weights["simplified"], self._weights["refined"]
+        self._emit("refined", lo + (hi - lo) * min(max(share, 0.0), 1.0))
+
+    def on_step(self, stage: str, progress: float) -> None:
+        """A later step of the service's composition (``game``, ``guard_start``)."""
+        self._emit(stage, progress)
+
+
+def plan_document(
+    request: Mapping[str, Any] | PlanRequest,
+    *,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
     """Run one plan request end to end.
 
     Parameters
     ----------
     request
         A :class:`~service.schemas.PlanRequest` or its dict form.
+    progress
+        Receives the reports of a :class:`ProgressReport` as the plan advances; an
+        exception it raises stops the plan (a cancelled job).
 
     Returns
     -------
@@ -131,28 +217,38 @@ def plan_document(request: Mapping[str, Any] | PlanRequest) -> dict[str, Any]:
         )
     from proute.pipeline import plan as run_pipeline
 
-    result = run_pipeline(
-        env, seed=req.seed, intruder_speed=req.intruder_speed, rrt=req.rrt.model_dump()
+    # optim.refine comes from the refiner engineer; until it lands the plan stops at
+    # the simplified stage (API.md: no "refined" stage then). Not faked here.
+    refine = _refiner() if req.refine.enabled else None
+    report = ProgressReport(
+        progress or (lambda _: None), refine=refine is not None, game=req.game.enabled
     )
-    if req.refine.enabled:
-        # optim.refine comes from the refiner engineer; until it lands the plan stops at
-        # the simplified stage (API.md: no "refined" stage then). Not faked here.
-        refine = _refiner()
-        if refine is not None:
-            result = refine(
-                result,
-                slide_representatives=req.refine.slide_representatives,
-                max_iterations=req.refine.max_iterations,
-                time_limit_s=req.refine.time_limit_s,
-                seed=req.seed if req.seed is not None else result.seed,
-            )
+    result = run_pipeline(
+        env,
+        seed=req.seed,
+        intruder_speed=req.intruder_speed,
+        rrt=req.rrt.model_dump(),
+        progress=report.on_stage,
+    )
+    if refine is not None:
+        result = refine(
+            result,
+            slide_representatives=req.refine.slide_representatives,
+            max_iterations=req.refine.max_iterations,
+            time_limit_s=req.refine.time_limit_s,
+            seed=req.seed if req.seed is not None else result.seed,
+            progress=report.on_refine,
+        )
+        report.on_stage(result.stages[-1])
     if req.game.enabled:
         # issue 8: the pursuit game's minimum speed of the final route, as speeds.game
         from proute.game import attach_game
 
+        report.on_step("game", report.progress)
         result = attach_game(result, resolution=req.game.resolution)
     doc = finite(result.to_dict())
     if req.intruder_start is not None:
+        report.on_step("guard_start", max(report.progress, 0.95))
         _guard_start(doc, list(req.intruder_start))
     return doc
 
@@ -161,11 +257,53 @@ class _HardTimeout(BaseException):
     """Raised by SIGALRM in a worker whose plan overran its hard limit."""
 
 
+class _Cancelled(BaseException):
+    """Raised in a worker whose job was cancelled (its cancel file exists)."""
+
+
 def _on_alarm(signum: int, frame: FrameType | None) -> None:
     raise _HardTimeout
 
 
-def run_plan_job(request: dict[str, Any], hard_limit_s: float) -> dict[str, Any]:
+#: The cancel file of the job this worker runs now (None between jobs).
+_current_cancel: str | None = None
+
+
+def _on_cancel(signum: int, frame: FrameType | None) -> None:
+    """:data:`CANCEL_SIGNAL`: stop the current job if (and only if) it was cancelled.
+
+    The file check makes a late signal harmless: one aimed at a job that already ended
+    finds another job's (absent) cancel file and is ignored.
+    """
+    path = _current_cancel
+    if path is not None and os.path.exists(path):
+        raise _Cancelled
+
+
+class _ProgressFile:
+    """The worker's end of a job's progress channel: one small JSON file, replaced whole.
+
+    A file (not a pipe or a manager queue) because the worker is a pooled process that
+    outlives the job: nothing has to be set up per job in the pool, the server reads the
+    latest report whenever it heartbeats, and a stale report of a dead job harms nobody.
+    The first report carries the worker's pid, which the server signals on cancel.
+    """
+
+    def __init__(self, path: str, cancel_path: str) -> None:
+        self.path, self.cancel_path = path, cancel_path
+
+    def __call__(self, report: dict[str, Any]) -> None:
+        if os.path.exists(self.cancel_path):
+            raise _Cancelled
+        tmp = f"{self.path}.{os.getpid()}.tmp"
+        with open(tmp, "w") as fh:
+            json.dump({"pid": os.getpid(), "time": time.time(), **finite(report)}, fh)
+        os.replace(tmp, self.path)
+
+
+def run_plan_job(
+    request: dict[str, Any], hard_limit_s: float, files: tuple[str, str] | None = None
+) -> dict[str, Any]:
     """Worker entry point: never raises for client input, returns a picklable result.
 
     Parameters
@@ -175,6 +313,10 @@ def run_plan_job(request: dict[str, Any], hard_limit_s: float) -> dict[str, Any]
     hard_limit_s
         Wall-clock ceiling; past it the plan is interrupted (SIGALRM) and reported as
         ``planner_exhausted`` with ``reason = "hard_time_limit"``.
+    files
+        ``(progress_path, cancel_path)`` of a job with progress and cancellation: reports
+        are written to the first; the job stops (``{"cancelled": True}``) when the second
+        exists, checked at every report and on :data:`CANCEL_SIGNAL`.
 
     Returns
     -------
@@ -184,6 +326,8 @@ def run_plan_job(request: dict[str, Any], hard_limit_s: float) -> dict[str, Any]
         name}``; an unexpected
         exception (a bug) adds ``"traceback"`` for the server log (never sent to clients).
     """
+    global _current_cancel
+    sink = None if files is None else _ProgressFile(*files)
     use_alarm = threading.current_thread() is threading.main_thread() and hasattr(
         signal, "setitimer"
     )
@@ -192,10 +336,15 @@ def run_plan_job(request: dict[str, Any], hard_limit_s: float) -> dict[str, Any]
         previous = signal.signal(signal.SIGALRM, _on_alarm)
         signal.setitimer(signal.ITIMER_REAL, hard_limit_s)
     try:
+        if sink is not None:
+            _current_cancel = sink.cancel_path
+            sink({"stage": "rrt", "progress": 0.0, "stages_done": []})  # pid, cancel check
         # encoded here, in the worker: unpickling a large dict and encoding it as JSON in
         # the server process would hold the GIL and stall the event loop (/track) for
         # milliseconds per plan; a bytes object crosses the pipe as one copy
-        return {"encoded": encode_document(plan_document(request))}
+        return {"encoded": encode_document(plan_document(request, progress=sink))}
+    except _Cancelled:
+        return {"cancelled": True}
     except _HardTimeout:
         err = PlannerExhausted(
             f"planning overran its time budget of {hard_limit_s:g} s and was stopped",
@@ -216,6 +365,7 @@ def run_plan_job(request: dict[str, Any], hard_limit_s: float) -> dict[str, Any]
             "traceback": traceback.format_exc(),
         }
     finally:
+        _current_cancel = None
         if use_alarm:
             signal.setitimer(signal.ITIMER_REAL, 0)
             signal.signal(signal.SIGALRM, previous)
@@ -225,10 +375,11 @@ def worker_init(nice: int) -> None:
     """Initializer of a planning process: lower its CPU priority by ``nice``.
 
     Planning is batch work; /track is interactive. On a machine with few cores the
-    event loop must win the CPU when both want it, so workers run niced.
+    event loop must win the CPU when both want it, so workers run niced. Also installs
+    the cancel handler for the worker's whole life: a cancel signal that arrives between
+    jobs is then ignored instead of killing the process (SIGUSR1's default action).
     """
-    import os
-
+    signal.signal(CANCEL_SIGNAL, _on_cancel)
     if nice > 0 and hasattr(os, "nice"):
         os.nice(nice)
 
@@ -240,8 +391,6 @@ def ping() -> int:
     loading them here (from numba's disk cache, ~0.2 s; a first compile ~2 s) keeps that
     out of a worker's first plan. Later pings find them loaded (microseconds).
     """
-    import os
-
     from proute import rrt, tracking
 
     rrt.warm_up()

@@ -10,7 +10,7 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import Literal
 
-from pydantic import Field, SecretStr, field_validator
+from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 __all__ = ["Settings", "get_settings"]
@@ -23,7 +23,9 @@ class Settings(BaseSettings):
     ----------
     store_url
         ``sqlite:///relative.db``, ``sqlite:////absolute.db``, ``sqlite://`` (throw-away,
-        in memory) or ``memory://``.
+        in memory), ``memory://``, or ``postgresql://user@host:port/db`` (several replicas
+        share plans, jobs and the state key; ``?options=-csearch_path%3DSCHEMA`` picks a
+        schema).
     workers
         Planning processes.
     queue_size
@@ -50,6 +52,18 @@ class Settings(BaseSettings):
     state_secret
         HMAC key for tracking states. Unset: a random key created once and kept in the
         plan store, so restarts and replicas sharing the store accept each other's states.
+    job_lease_s
+        Lease of a claimed plan job; a replica silent this long (killed, frozen, cut off
+        from the database) loses the job to another replica. Renewed every
+        ``job_heartbeat_s``, so it only has to outlast a stall, not a plan.
+    job_heartbeat_s
+        Period of lease renewal, progress writes and cancel checks of a running job.
+    job_poll_s
+        Period of queue polls while idle: a job queued on another replica starts within it.
+    job_max_attempts
+        Runs of one job at most (a new one after each expired lease), then ``failed``.
+    plan_max_age_s
+        Plans created and jobs finished longer ago are deleted (unset: kept forever).
     log_level
         ``DEBUG``, ``INFO``, ``WARNING`` or ``ERROR``.
     event_loop
@@ -78,6 +92,11 @@ class Settings(BaseSettings):
     worker_nice: int = Field(default=19, ge=0, le=19)
     track_cache_size: int = Field(default=128, ge=1, le=100_000)
     state_secret: SecretStr | None = None
+    job_lease_s: float = Field(default=10.0, ge=1.0, le=3600)
+    job_heartbeat_s: float = Field(default=0.25, ge=0.05, le=60)
+    job_poll_s: float = Field(default=0.25, ge=0.05, le=60)
+    job_max_attempts: int = Field(default=3, ge=1, le=100)
+    plan_max_age_s: float | None = Field(default=None, gt=0, le=10 * 365 * 86_400)
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
     event_loop: Literal["uvloop", "asyncio"] = "uvloop"
 
@@ -89,11 +108,22 @@ class Settings(BaseSettings):
     @field_validator("store_url")
     @classmethod
     def _known_scheme(cls, value: str) -> str:
-        if not (value.startswith("sqlite://") or value == "memory://"):
+        schemes = ("sqlite://", "postgresql://", "postgres://")
+        if not (value.startswith(schemes) or value == "memory://"):
             raise ValueError(
-                f"PROUTE_STORE_URL must be sqlite:///FILE, sqlite:// or memory://, got {value!r}"
+                "PROUTE_STORE_URL must be sqlite:///FILE, sqlite://, memory:// or "
+                f"postgresql://USER@HOST:PORT/DB, got {value!r}"
             )
         return value
+
+    @model_validator(mode="after")
+    def _lease_outlasts_heartbeat(self) -> Settings:
+        if self.job_lease_s < 4 * self.job_heartbeat_s:
+            raise ValueError(
+                f"PROUTE_JOB_LEASE_S ({self.job_lease_s:g}) must be at least 4 heartbeats "
+                f"(PROUTE_JOB_HEARTBEAT_S = {self.job_heartbeat_s:g})"
+            )
+        return self
 
 
 @lru_cache(maxsize=1)

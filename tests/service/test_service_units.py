@@ -117,7 +117,7 @@ def test_settings_from_environment(monkeypatch: pytest.MonkeyPatch) -> None:
     assert settings.log_level == "DEBUG"
     assert settings.max_vertices == 5000
     assert settings.store_url == "sqlite:///proute.db"
-    monkeypatch.setenv("PROUTE_STORE_URL", "postgresql://x")
+    monkeypatch.setenv("PROUTE_STORE_URL", "mysql://x")
     with pytest.raises(ValueError):
         Settings()
 
