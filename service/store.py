@@ -354,9 +354,9 @@ class SQLStore(PlanStore):
         return None if row is None else self._job_dict(row)
 
     def claim_job(self, owner: str, lease_s: float) -> ClaimedJob | None:
-        now = time.time()
         expired = "status = 'running' AND lease_until < ?"
         with self._transaction(True) as execute:
+            now = time.time()  # once in the transaction (waiting for it may take a while)
             # a replica died holding these: cancel, fail (attempts used up) or requeue
             execute(
                 "UPDATE jobs SET status = 'cancelled', finished = ?, "
@@ -388,6 +388,7 @@ class SQLStore(PlanStore):
             if row is None:
                 return None
             attempt = int(row[3]) + 1
+            now = time.time()  # after the row lock: never before the job's ``created``
             execute(
                 "UPDATE jobs SET status = 'running', owner = ?, attempts = ?, lease_until = ?, "
                 "started = COALESCE(started, ?), stage = 'rrt' WHERE job_id = ?",

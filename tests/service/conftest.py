@@ -11,7 +11,7 @@ from collections.abc import Iterator
 
 import httpx
 import pytest
-from svc_helpers import LiveServer, running_server
+from svc_helpers import LiveServer, pg_schema, pg_unavailable, running_server
 
 
 @pytest.fixture(scope="module")
@@ -25,3 +25,29 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
 def client(live_server: LiveServer) -> Iterator[httpx.Client]:
     with live_server.client() as c:
         yield c
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def store_url(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[str]:
+    """A fresh store URL of each backend: a new SQLite file, or a new PostgreSQL schema
+    (skipped, saying why, where no PostgreSQL answers)."""
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path_factory.mktemp('store') / 'proute.db'}"
+        return
+    reason = pg_unavailable()
+    if reason is not None:
+        pytest.skip(reason)
+    with pg_schema() as url:
+        yield url
+
+
+@pytest.fixture
+def pg_url() -> Iterator[str]:
+    """A fresh PostgreSQL schema's store URL (skipped, saying why, where none answers)."""
+    reason = pg_unavailable()
+    if reason is not None:
+        pytest.skip(reason)
+    with pg_schema() as url:
+        yield url
