@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import threading
 import time
@@ -72,6 +73,59 @@ def load_polygon(data: Any) -> Any:
     )
 
 
+def _terminal_size() -> tuple[int, int]:
+    """Columns and lines of the terminal on standard error; 80 x 24 where it reports 0
+    (a bare pty: tqdm would draw nothing, a bar on line 0 of 0 being "off screen")."""
+    try:
+        size = os.get_terminal_size(sys.stderr.fileno())
+        columns, lines = size.columns, size.lines
+    except OSError:
+        columns = lines = 0
+    return columns if columns > 0 else 80, lines if lines > 0 else 24
+
+
+class _ProgressBar:
+    """A tqdm bar of the plan's progress on standard error (only where it is a terminal).
+
+    Fed by :class:`service.planning.ProgressReport` (stage callbacks of the pipeline and
+    the refiner's iterations); a thread refreshes it twice a second so the elapsed time
+    runs on during a long stage.
+    """
+
+    def __init__(self, n: int) -> None:
+        from tqdm import tqdm
+
+        columns, lines = _terminal_size()
+        self.bar = tqdm(
+            total=100,
+            desc=f"proute: planning {n} vertices",
+            file=sys.stderr,
+            bar_format="{desc}: {percentage:3.0f}%|{bar}| [{elapsed}{postfix}]",
+            ncols=columns,
+            nrows=lines,
+        )
+        self.bar.set_postfix_str("rrt")
+        self._stop = threading.Event()
+        self._ticker = threading.Thread(target=self._tick, daemon=True)
+        self._ticker.start()
+
+    def _tick(self) -> None:
+        while not self._stop.wait(0.5):
+            self.bar.refresh()
+
+    def __call__(self, report: dict[str, Any]) -> None:
+        self.bar.n = round(100 * float(report["progress"]))
+        self.bar.set_postfix_str(str(report["stage"]))  # refreshes
+
+    def close(self, done: bool) -> None:
+        self._stop.set()
+        self._ticker.join(timeout=1.0)
+        if done:
+            self.bar.n = 100
+            self.bar.set_postfix_str("done")
+        self.bar.close()
+
+
 def _progress(stop: threading.Event, n: int) -> None:
     start = time.monotonic()
     if stop.wait(PROGRESS_AFTER_S):
@@ -106,10 +160,16 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         return EXIT_INVALID
 
     stop = threading.Event()
-    reporter = threading.Thread(target=_progress, args=(stop, request.n_vertices()), daemon=True)
-    reporter.start()
+    bar = None
+    if sys.stderr.isatty() and not args.no_progress:
+        bar = _ProgressBar(request.n_vertices())
+    else:  # a log or a pipe: two plain lines instead of a bar's carriage returns
+        reporter = threading.Thread(target=_progress, args=(stop, request.n_vertices()))
+        reporter.daemon = True
+        reporter.start()
+    doc = None
     try:
-        doc = plan_document(request)
+        doc = plan_document(request, progress=bar)
     except PlannerExhausted as exc:
         print(f"proute plan: planner budget exhausted: {exc.message}", file=sys.stderr)
         return EXIT_BUDGET
@@ -118,7 +178,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     finally:
         stop.set()
-        reporter.join(timeout=1.0)
+        if bar is not None:
+            bar.close(done=doc is not None)
 
     if args.svg is not None:
         try:
@@ -159,6 +220,11 @@ def _add_plan(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=None, help="random seed (recorded in the plan)")
     p.add_argument("--no-refine", action="store_true", help="skip the CasADi refinement")
     p.add_argument("--svg", metavar="OUT.svg", default=None, help="also write an SVG picture")
+    p.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar on standard error (there is none when it is not a terminal)",
+    )
     p.set_defaults(func=_cmd_plan)
 
 

@@ -94,3 +94,50 @@ def test_plan_budget_exhausted_exit_3(tmp_path: Path) -> None:
     )
     assert done.returncode == EXIT_BUDGET, done.stderr
     assert "budget" in done.stderr
+
+
+def _run_on_terminal(*args: str) -> tuple[int, str, str]:
+    """Run ``proute`` with standard error on a pseudo-terminal: (status, stdout, stderr)."""
+    import os
+    import pty
+
+    leader, follower = pty.openpty()
+    try:
+        done = subprocess.run(
+            [sys.executable, "-m", "service.cli", *args],
+            cwd=REPO,
+            stdout=subprocess.PIPE,
+            stderr=follower,
+            text=True,
+            timeout=120,
+        )
+        os.close(follower)
+        follower = -1
+        chunks = []
+        while True:
+            try:
+                chunk = os.read(leader, 65536)
+            except OSError:  # EIO: the terminal's other end is closed and drained
+                break
+            if not chunk:
+                break
+            chunks.append(chunk)
+    finally:
+        if follower >= 0:
+            os.close(follower)
+        os.close(leader)
+    return done.returncode, done.stdout, b"".join(chunks).decode(errors="replace")
+
+
+def test_plan_progress_bar_on_a_terminal_only(tmp_path: Path) -> None:
+    from service.cli import main  # noqa: F401 - the module the subprocess runs
+
+    path = tmp_path / "l.json"
+    path.write_text(json.dumps(L_SHAPE))
+    status, out, err = _run_on_terminal("plan", str(path), "--seed", "1", "--no-refine")
+    assert status == 0 and json.loads(out)["seed"] == 1
+    assert "proute: planning 6 vertices" in err and "100%|" in err and "done" in err
+    status, _, err = _run_on_terminal("plan", str(path), "--no-refine", "--no-progress")
+    assert status == 0 and "%|" not in err
+    piped = _run("plan", str(path), "--seed", "1", "--no-refine")
+    assert piped.returncode == 0 and "%|" not in piped.stderr
