@@ -31,6 +31,7 @@
     drawing: null, // {vertices: [[x, y], ...]} while drawing
     mouse: null, // world position of the cursor over the drawing
     planAbort: null,
+    planJob: null, // id of the plan job being waited for (DELETE /jobs/{id} on Cancel)
     tracking: null,
     examples: [],
   };
@@ -92,8 +93,8 @@
     return String(detail);
   }
 
-  async function api(method, url, body = undefined, signal = undefined) {
-    const init = { method, headers: { Accept: "application/json" }, signal };
+  async function api(method, url, body = undefined, signal = undefined, headers = {}) {
+    const init = { method, headers: { Accept: "application/json", ...headers }, signal };
     if (body !== undefined) {
       init.headers["Content-Type"] = "application/json";
       init.body = JSON.stringify(body);
@@ -629,6 +630,51 @@
 
   function cancelPlan() {
     if (app.planAbort) app.planAbort.abort();
+    // the job runs on the server: cancel it there too (its worker stops within a second)
+    if (app.planJob) api("DELETE", `/jobs/${app.planJob}`).catch(() => {});
+  }
+
+  function pause(ms, signal) {
+    return new Promise((resolve, reject) => {
+      const timer = setTimeout(resolve, ms);
+      signal.addEventListener("abort", () => {
+        clearTimeout(timer);
+        reject(new DOMException("aborted", "AbortError"));
+      }, { once: true });
+    });
+  }
+
+  // How often the job is polled while it runs, and the longest wait for it (the server
+  // stops any plan at its hard time limit long before).
+  const JOB_POLL_MS = 250;
+  const JOB_MAX_WAIT_MS = 3600 * 1000;
+
+  function jobError(job) {
+    const detail = job.error && job.error.detail;
+    const code = detail && typeof detail === "object" ? detail.code : undefined;
+    const message = describeDetail(detail) || job.status;
+    const status = job.error_status || "failed";
+    return new ApiError(`POST /plan (job ${job.job_id}) → ${status}: ${message}${code ? ` [${code}]` : ""}`,
+      job.error_status || 0, code);
+  }
+
+  // POST /plan with "Prefer: respond-async" (202 + a job), then GET /jobs/{id} until it
+  // ends, showing its stage and progress; the plan is then GET /plans/{plan_id}.
+  async function planAsync(body, signal, onProgress) {
+    const accepted = await api("POST", "/plan", body, signal, { Prefer: "respond-async" });
+    if (!accepted.job_id) return accepted; // a server without jobs answered the plan itself
+    app.planJob = accepted.job_id;
+    const deadline = performance.now() + JOB_MAX_WAIT_MS;
+    let job = accepted;
+    while (performance.now() < deadline) {
+      onProgress(job);
+      if (job.status === "done") return api("GET", `/plans/${job.plan_id}`, undefined, signal);
+      if (job.status === "failed") throw jobError(job);
+      if (job.status === "cancelled") throw new DOMException("cancelled", "AbortError");
+      await pause(JOB_POLL_MS, signal);
+      job = await api("GET", `/jobs/${accepted.job_id}`, undefined, signal);
+    }
+    throw new ApiError(`job ${accepted.job_id} did not end within ${JOB_MAX_WAIT_MS / 1000} s`, 0, "timeout");
   }
 
   async function runPlan() {
@@ -644,34 +690,50 @@
     stopTracking("idle");
     const controller = new AbortController();
     app.planAbort = controller;
+    app.planJob = null;
     const progress = $("progress");
+    const bar = $("progress-bar");
     const started = performance.now();
+    let stage = "queued";
     progress.hidden = false;
     progress.dataset.state = "running";
     progress.querySelector(".spinner").hidden = false;
+    bar.value = 0;
     $("plan-button").disabled = true;
     $("plan-cancel").hidden = false;
-    $("progress-text").textContent = "planning… 0.0 s";
-    const timer = setInterval(() => {
-      $("progress-text").textContent = `planning… ${((performance.now() - started) / 1000).toFixed(1)} s`;
-    }, 100);
+    const tick = () => {
+      const seconds = ((performance.now() - started) / 1000).toFixed(1);
+      $("progress-text").textContent = `${stage} · ${Math.round(bar.value * 100)} % · ${seconds} s`;
+    };
+    tick();
+    const timer = setInterval(tick, 100);
+    const onProgress = (job) => {
+      bar.value = Math.max(bar.value, Number(job.progress) || 0);
+      stage = job.status === "running" && job.stage ? job.stage : job.status;
+      progress.dataset.stage = stage;
+      tick();
+    };
     try {
-      const doc = await api("POST", "/plan", body, controller.signal);
+      const doc = await planAsync(body, controller.signal, onProgress);
       const seconds = (performance.now() - started) / 1000;
       showPlan(doc);
+      bar.value = 1;
       progress.dataset.state = "done";
       $("progress-text").textContent = `planned in ${seconds.toFixed(2)} s`;
     } catch (err) {
       progress.dataset.state = "error";
       if (err.name === "AbortError") {
-        $("progress-text").textContent = "cancelled (the server may finish the plan anyway)";
+        $("progress-text").textContent = "cancelled";
       } else {
         $("progress-text").textContent = "failed";
         showError(err.message);
       }
     } finally {
       clearInterval(timer);
-      if (app.planAbort === controller) app.planAbort = null;
+      if (app.planAbort === controller) {
+        app.planAbort = null;
+        app.planJob = null;
+      }
       progress.querySelector(".spinner").hidden = true;
       $("plan-button").disabled = !app.payload || Boolean(app.drawing);
       $("plan-cancel").hidden = true;

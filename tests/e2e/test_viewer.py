@@ -136,8 +136,24 @@ def _load_and_plan(page: Any, base_url: str, example: str, *, refine: bool) -> d
     assert _data(page, "#polygon-message", "kind") == "ok"
     page.fill("#seed", "1")
     page.set_checked("#refine", refine)
+    # every stage and progress the page shows while it waits for the plan job
+    page.evaluate(
+        """() => {
+          window.seenProgress = [];
+          const bar = document.getElementById('progress-bar');
+          const progress = document.getElementById('progress');
+          new MutationObserver(() => window.seenProgress.push(
+            [progress.dataset.stage, bar.value])).observe(
+            progress, {attributes: true, attributeFilter: ['data-stage']});
+        }"""
+    )
     page.click("#plan-button")
     page.wait_for_selector("#progress[data-state=done]")
+    seen = page.evaluate("window.seenProgress")
+    values = [v for _, v in seen]
+    assert values == sorted(values) and page.eval_on_selector("#progress-bar", "b => b.value") == 1
+    if refine:
+        assert "refined" in {s for s, _ in seen}, seen  # the refiner's stage was shown
     plan_id = page.inner_text("#plan-id").strip()
     return httpx.get(f"{base_url}/plans/{plan_id}", timeout=30).json()
 
