@@ -8,8 +8,14 @@ schema, kill one with SIGKILL, or cut the database off with a TCP proxy.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -18,7 +24,7 @@ from typing import Any
 
 import httpx
 import pytest
-from svc_helpers import L_SHAPE, LiveServer, TcpProxy, comb, wait_until
+from svc_helpers import L_SHAPE, LiveServer, TcpProxy, comb, free_port, wait_until
 
 from service.store import ClaimedJob, open_store
 
@@ -314,8 +320,13 @@ def test_database_outage_answers_503_and_recovers(pg_url: str, tmp_path: Path) -
     url = pg_url.replace("127.0.0.1:5432", f"127.0.0.1:{proxy.port}")
     assert url != pg_url, "the test database must be 127.0.0.1:5432 for the proxy"
     try:
-        with serve(tmp_path, url) as server, server.client(timeout=30) as client:
+        lease = {"PROUTE_JOB_LEASE_S": "60"}
+        with serve(tmp_path, url, **lease) as server, server.client(timeout=30) as client:
             plan_id = client.post("/plan", json=QUICK).json()["plan_id"]
+            # a job that runs through the outage: its heartbeats fail, it keeps planning
+            # and commits its plan once the database is back
+            through = _submit(client, LONG)
+            wait_until(lambda: _job(client, through)["stage"] == "refined", 120, "the job")
             proxy.down()
             r = client.get(f"/plans/{plan_id}")
             assert r.status_code == 503 and r.json()["detail"]["code"] == "store_unavailable"
@@ -328,5 +339,133 @@ def test_database_outage_answers_503_and_recovers(pg_url: str, tmp_path: Path) -
             wait_until(lambda: client.get("/readyz").status_code == 200, 30, "recovery")
             assert client.get(f"/plans/{plan_id}").status_code == 200  # nothing lost
             assert _final(client, _submit(client, QUICK))["status"] == "done"
+            job = _final(client, through)
+            assert (job["status"], job["attempts"]) == ("done", 1), job
+            assert client.get(f"/plans/{job['plan_id']}").status_code == 200
     finally:
         proxy.close()
+
+
+# -- a real PostgreSQL restart under load --------------------------------------------------
+
+
+class PrivatePostgres:
+    """A throw-away PostgreSQL cluster of this test (initdb as user ``postgres``), which
+    the test may stop and start without disturbing the machine's shared server."""
+
+    BIN = Path("/usr/lib/postgresql/15/bin")
+
+    def __init__(self, root: Path) -> None:
+        self.root, self.data = root, root / "data"
+        self.port = free_port()
+        self._sudo = [] if os.geteuid() != 0 else ["runuser", "-u", "postgres", "--"]
+        if os.geteuid() == 0:
+            shutil.chown(root, "postgres")
+        initdb = [str(self.BIN / "initdb"), "-D", str(self.data), "-A", "trust", "-U", "postgres"]
+        subprocess.run(
+            [*self._sudo, *initdb],
+            check=True,
+            capture_output=True,
+            timeout=120,
+        )
+        self.url = f"postgresql://postgres@127.0.0.1:{self.port}/postgres"
+
+    def _ctl(self, *args: str) -> None:
+        options = f"-p {self.port} -k {self.root} -c listen_addresses=127.0.0.1"
+        ctl = [str(self.BIN / "pg_ctl"), "-D", str(self.data), "-w", "-o", options]
+        subprocess.run(
+            [*self._sudo, *ctl, "-l", str(self.root / "pg.log"), *args],
+            check=True,
+            capture_output=True,
+            timeout=120,
+        )
+
+    def start(self) -> None:
+        self._ctl("start")
+
+    def stop(self) -> None:
+        self._ctl("stop", "-m", "fast")
+
+
+@pytest.fixture
+def private_pg(tmp_path_factory: pytest.TempPathFactory) -> Iterator[PrivatePostgres]:
+    if not (PrivatePostgres.BIN / "initdb").is_file():
+        pytest.skip(f"no PostgreSQL server binaries in {PrivatePostgres.BIN}")
+    if os.geteuid() == 0 and (shutil.which("runuser") is None or not _has_user("postgres")):
+        pytest.skip("running as root without a postgres user to run initdb as")
+    root = Path(tempfile.mkdtemp(prefix="proute-pg-", dir="/tmp"))  # short: socket path
+    server = PrivatePostgres(root)
+    server.start()
+    try:
+        yield server
+    finally:
+        with contextlib.suppress(Exception):
+            server.stop()
+        shutil.rmtree(root, ignore_errors=True)
+
+
+def _has_user(name: str) -> bool:
+    import pwd
+
+    try:
+        pwd.getpwnam(name)
+    except KeyError:
+        return False
+    return True
+
+
+def test_postgresql_restart_under_load(private_pg: PrivatePostgres, tmp_path: Path) -> None:
+    """Load while the database restarts: 503 + Retry-After meanwhile, nothing acknowledged
+    lost, recovery without a restart of the service."""
+    with serve(tmp_path, private_pg.url) as server:
+        seen: list[tuple[int, str | None]] = []
+        acked_jobs: list[str] = []
+        acked_plans: list[str] = []
+        stop = threading.Event()
+
+        def load() -> None:
+            with server.client(timeout=30) as client:
+                k = 0
+                while not stop.is_set():
+                    k += 1
+                    try:
+                        if k % 2:
+                            r = client.post("/plan", json={**QUICK, "seed": k}, headers=ASYNC)
+                            if r.status_code == 202:
+                                acked_jobs.append(r.json()["job_id"])
+                        else:
+                            r = client.post("/plan", json={**QUICK, "seed": k})
+                            if r.status_code == 201:
+                                acked_plans.append(r.json()["plan_id"])
+                    except httpx.TransportError as exc:
+                        seen.append((-1, repr(exc)))
+                        continue
+                    seen.append((r.status_code, r.headers.get("retry-after")))
+                    time.sleep(0.05)
+
+        worker = threading.Thread(target=load, daemon=True)
+        worker.start()
+        try:
+            wait_until(lambda: len(acked_jobs) >= 3, 60, "load before the restart")
+            private_pg.stop()
+            wait_until(lambda: any(s == 503 for s, _ in seen), 30, "a 503 while it is down")
+            time.sleep(2.0)
+            private_pg.start()
+            with server.client() as client:
+                wait_until(lambda: client.get("/readyz").status_code == 200, 60, "recovery")
+            n = len(seen)
+            wait_until(lambda: len(seen) > n + 4, 60, "load after the restart")
+        finally:
+            stop.set()
+            worker.join(timeout=60)
+        statuses = {s for s, _ in seen}
+        assert statuses <= {201, 202, 503}, seen
+        assert all(int(retry) > 0 for s, retry in seen if s == 503 and retry is not None)
+        assert all(retry is not None for s, retry in seen if s == 503)
+        assert seen[-1][0] in (201, 202)  # recovered by itself
+        with server.client() as client:
+            for plan_id in acked_plans:
+                assert client.get(f"/plans/{plan_id}").status_code == 200
+            for job_id in acked_jobs:
+                assert _final(client, job_id)["status"] == "done"
+        print(f"{len(seen)} requests, {sum(s == 503 for s, _ in seen)} answered 503")
