@@ -9,6 +9,8 @@ machine's PostgreSQL (database ``test``; ``PROUTE_BENCH_PG_URL`` overrides it):
   its ``created``, both stamped by the servers) p50 / p99;
 - /track p50 / p99 on replica 0 while that burst runs (one client, consecutive valid steps,
   sent back to back), and the same measured before the burst on the idle service;
+- cancel latency: ``--cancels`` jobs deleted while the refiner runs, DELETE -> ``cancelled``
+  (the status is written once the worker stopped, or was killed after 1 s);
 - idle queue latency: ``--idle`` small jobs one at a time (each waits for the previous),
   p50 / p99 POST -> running, i.e. the claim path alone (a job queued on a replica that has
   a free worker starts at once; one taken by another replica waits for its next poll).
@@ -46,6 +48,7 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "polygons"
 PG_URL = os.environ.get("PROUTE_BENCH_PG_URL", "postgresql://postgres@127.0.0.1:5432/test")
 POLYGON_40 = "agplib_simplerand/randsimple-40-2.json"
+ASYNC = {"Prefer": "respond-async"}
 SMALL = [[0.0, 0.0], [10.0, 0.0], [10.0, 4.0], [4.0, 4.0], [4.0, 10.0], [0.0, 10.0]]
 #: Configurations: (replicas, planning workers per replica).
 CONFIGS = ((1, 2), (2, 1), (2, 2))
@@ -189,7 +192,7 @@ def track_for(tracker: Tracker, seconds: float) -> list[float]:
 
 
 def run_config(
-    replicas: int, workers: int, body: dict[str, Any], jobs: int, idle: int
+    replicas: int, workers: int, body: dict[str, Any], jobs: int, idle: int, cancels: int = 0
 ) -> dict[str, Any]:
     schema = Schema()
     servers = [Replica(schema.url, workers) for _ in range(replicas)]
@@ -205,9 +208,7 @@ def run_config(
 
         ids = []
         for k in range(jobs):
-            r = clients[k % replicas].post(
-                "/plan", json={**body, "seed": k + 1}, headers={"Prefer": "respond-async"}
-            )
+            r = clients[k % replicas].post("/plan", json={**body, "seed": k + 1}, headers=ASYNC)
             assert r.status_code == 202, r.text
             ids.append(r.json()["job_id"])
         busy_track: list[float] = []
@@ -231,7 +232,7 @@ def run_config(
             r = clients[k % replicas].post(
                 "/plan",
                 json={"polygon": SMALL, "seed": k, "refine": {"enabled": False}},
-                headers={"Prefer": "respond-async"},
+                headers=ASYNC,
             )
             job_id = r.json()["job_id"]
             for _ in range(600):
@@ -240,9 +241,27 @@ def run_config(
                     break
                 time.sleep(0.05)
             idle_latency.append(when(job["started"]) - when(job["created"]))
+        cancel_latency = []
+        for k in range(cancels):
+            r = clients[0].post(
+                "/plan", json={"polygon": body["polygon"], "seed": 100 + k}, headers=ASYNC
+            )
+            job_id = r.json()["job_id"]
+            for _ in range(1200):  # until the refiner runs (bounded: 60 s)
+                if clients[0].get(f"/jobs/{job_id}").json()["stage"] == "refined":
+                    break
+                time.sleep(0.05)
+            t0 = time.perf_counter()
+            clients[0].delete(f"/jobs/{job_id}")
+            for _ in range(1200):
+                if clients[0].get(f"/jobs/{job_id}").json()["status"] == "cancelled":
+                    break
+                time.sleep(0.02)
+            cancel_latency.append(time.perf_counter() - t0)
         for c in clients:
             c.close()
         return {
+            "cancel": cancel_latency,
             "done": statuses.count("done"),
             "jobs": jobs,
             "replicas_used": len(ran_on),
@@ -268,9 +287,12 @@ def main() -> int:
     parser.add_argument("--jobs", type=int, default=20, help="plan jobs in the burst")
     parser.add_argument("--idle", type=int, default=10, help="one-at-a-time small jobs")
     parser.add_argument("--no-refine", action="store_true", help="plans without refinement")
+    parser.add_argument(
+        "--cancels", type=int, default=2, help="jobs cancelled while refining, per config"
+    )
     args = parser.parse_args()
-    if not 1 <= args.jobs <= 1000 or not 1 <= args.idle <= 1000:
-        parser.error("--jobs and --idle must be in 1..1000")
+    if not (1 <= args.jobs <= 1000 and 1 <= args.idle <= 1000 and 0 <= args.cancels <= 100):
+        parser.error("--jobs and --idle must be in 1..1000, --cancels in 0..100")
     try:
         import psycopg
 
@@ -294,8 +316,10 @@ def main() -> int:
     )
     print(header)
     print("|---" * (header.count("|") - 1) + "|")
+    cancels: list[float] = []
     for replicas, workers in CONFIGS:
-        r = run_config(replicas, workers, body, args.jobs, args.idle)
+        r = run_config(replicas, workers, body, args.jobs, args.idle, args.cancels)
+        cancels += r["cancel"]
         load = Path("/proc/loadavg").read_text().split()[0]
         print(
             f"| {replicas} x {workers} | {r['done']}/{r['jobs']} | {r['replicas_used']} | "
@@ -305,6 +329,11 @@ def main() -> int:
             f"{1000 * r['track_busy_p50']:.1f} / {1000 * r['track_busy_p99']:.1f} "
             f"({r['track_busy_n']}) | {load} |",
             flush=True,
+        )
+    if cancels:
+        print(
+            f"DELETE /jobs -> cancelled while the refiner runs ({len(cancels)} jobs): "
+            f"median {1000 * percentile(cancels, 50):.0f} ms, max {1000 * max(cancels):.0f} ms"
         )
     return 0
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import json
 import logging
 import os
@@ -283,13 +284,13 @@ class JobRunner:
             if claimed is not None:
                 task = asyncio.create_task(self._execute(claimed))
                 self._running[claimed.job_id] = task
-                task.add_done_callback(lambda _, j=claimed.job_id: self._done(j))
+                task.add_done_callback(functools.partial(self._done, claimed.job_id))
                 continue
             self._wake.clear()
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self._wake.wait(), delay)
 
-    def _done(self, job_id: str) -> None:
+    def _done(self, job_id: str, _: object = None) -> None:
         task = self._running.pop(job_id, None)
         if task is not None and not task.cancelled() and task.exception() is not None:
             logger.error("job %s: runner failed", job_id, exc_info=task.exception())
