@@ -260,7 +260,15 @@ def run_config(
             cancel_latency.append(time.perf_counter() - t0)
         for c in clients:
             c.close()
+        errors = sorted(
+            {
+                f"{j['error_status']} {j['error']['detail']['code']}"
+                for j in finals.values()
+                if j["status"] == "failed"
+            }
+        )
         return {
+            "errors": errors,
             "cancel": cancel_latency,
             "done": statuses.count("done"),
             "jobs": jobs,
@@ -290,7 +298,12 @@ def main() -> int:
     parser.add_argument(
         "--cancels", type=int, default=2, help="jobs cancelled while refining, per config"
     )
+    parser.add_argument(
+        "--nice", type=int, default=None, help="PROUTE_WORKER_NICE of the replicas (default 19)"
+    )
     args = parser.parse_args()
+    if args.nice is not None:
+        os.environ["PROUTE_WORKER_NICE"] = str(args.nice)
     if not (1 <= args.jobs <= 1000 and 1 <= args.idle <= 1000 and 0 <= args.cancels <= 100):
         parser.error("--jobs and --idle must be in 1..1000, --cancels in 0..100")
     try:
@@ -307,7 +320,8 @@ def main() -> int:
         body["refine"] = {"enabled": False}
     print(
         f"# {args.jobs} jobs of {name} ({len(poly)} vertices, refine "
-        f"{'off' if args.no_refine else 'on'}), {os.cpu_count()} CPUs; /track on replica 0"
+        f"{'off' if args.no_refine else 'on'}), {os.cpu_count()} CPUs; /track on replica 0; "
+        f"worker nice {os.environ.get('PROUTE_WORKER_NICE', '19')}"
     )
     header = (
         "| replicas x workers | done | ran on | plans/s | queue p50 / p99 s (burst) | "
@@ -320,9 +334,10 @@ def main() -> int:
     for replicas, workers in CONFIGS:
         r = run_config(replicas, workers, body, args.jobs, args.idle, args.cancels)
         cancels += r["cancel"]
+        failed = f" ({', '.join(r['errors'])})" if r["errors"] else ""
         load = Path("/proc/loadavg").read_text().split()[0]
         print(
-            f"| {replicas} x {workers} | {r['done']}/{r['jobs']} | {r['replicas_used']} | "
+            f"| {replicas} x {workers} | {r['done']}/{r['jobs']}{failed} | {r['replicas_used']} | "
             f"{r['throughput']:.2f} | {r['burst_p50']:.2f} / {r['burst_p99']:.2f} | "
             f"{1000 * r['idle_p50']:.0f} / {1000 * r['idle_p99']:.0f} | "
             f"{1000 * r['track_idle_p50']:.1f} / {1000 * r['track_idle_p99']:.1f} | "
