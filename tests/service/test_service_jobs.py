@@ -84,6 +84,41 @@ def _final(client: httpx.Client, job_id: str, timeout_s: float = 180.0) -> dict[
     return wait_until(ended, timeout_s, f"job {job_id} to end", poll_s=0.2)
 
 
+# -- progress from the pipeline, in process ----------------------------------------------
+
+
+def test_progress_callbacks_of_pipeline_and_refiner() -> None:
+    from proute.pipeline import plan
+    from service.planning import plan_document
+
+    stages: list[str] = []
+    plan(L_SHAPE, seed=1, progress=lambda stage: stages.append(stage.name))
+    assert stages == ["rrt", "pruned", "simplified"]
+    convex: list[str] = []
+    plan([[0, 0], [1, 0], [1, 1]], progress=lambda stage: convex.append(stage.name))
+    assert convex == ["rrt", "pruned", "simplified"]
+
+    reports: list[dict[str, Any]] = []
+    doc = plan_document({**MEDIUM, "intruder_start": [1.0, 0.5]}, progress=reports.append)
+    values = [r["progress"] for r in reports]
+    assert values == sorted(values) and 0 < values[0] and values[-1] < 1  # 1 is "done"
+    refiner = [r for r in reports if r["stage"] == "refined"]
+    assert len(refiner) >= 2  # one report per outer iteration
+    assert reports[-1]["stage"] == "guard_start"
+    names = [s["name"] for s in reports[-1]["stages_done"]]
+    assert names == [s["name"] for s in doc["stages"]] == ["rrt", "pruned", "simplified", "refined"]
+
+    class Stop(BaseException):
+        pass
+
+    def cancel(report: dict[str, Any]) -> None:
+        if report["stage"] == "refined" and report["progress"] > 0.4:  # inside the refiner
+            raise Stop  # what a cancel does: the callback's exception stops the plan
+
+    with pytest.raises(Stop):
+        plan_document(MEDIUM, progress=cancel)
+
+
 # -- the store, both backends -------------------------------------------------------------
 
 
