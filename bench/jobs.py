@@ -301,7 +301,18 @@ def main() -> int:
     parser.add_argument(
         "--nice", type=int, default=None, help="PROUTE_WORKER_NICE of the replicas (default 19)"
     )
+    parser.add_argument(
+        "--configs",
+        default=",".join(f"{r}x{w}" for r, w in CONFIGS),
+        help="replicas x workers to run, e.g. 1x2,2x2",
+    )
     args = parser.parse_args()
+    try:
+        configs = [tuple(int(v) for v in c.split("x")) for c in args.configs.split(",")]
+    except ValueError:
+        parser.error(f"--configs: expected e.g. 1x2,2x2, got {args.configs!r}")
+    if not all(len(c) == 2 and 1 <= c[0] <= 4 and 1 <= c[1] <= 8 for c in configs):
+        parser.error("--configs: 1..4 replicas x 1..8 workers each")
     if args.nice is not None:
         os.environ["PROUTE_WORKER_NICE"] = str(args.nice)
     if not (1 <= args.jobs <= 1000 and 1 <= args.idle <= 1000 and 0 <= args.cancels <= 100):
@@ -331,7 +342,7 @@ def main() -> int:
     print(header)
     print("|---" * (header.count("|") - 1) + "|")
     cancels: list[float] = []
-    for replicas, workers in CONFIGS:
+    for replicas, workers in configs:
         r = run_config(replicas, workers, body, args.jobs, args.idle, args.cancels)
         cancels += r["cancel"]
         failed = f" ({', '.join(r['errors'])})" if r["errors"] else ""
