@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from proute.geometry import predicates
 from proute.geometry.polygon import normalize_polygon
+from proute.jit import njit
 
 if TYPE_CHECKING:
     from proute.geometry.geodesic import GeodesicIndex
@@ -173,15 +174,14 @@ class Environment:
         See :func:`predicates.ray_exit`: ``stop_side`` is the side (+1 left, -1 right of
         the ray) of the region the resulting chord bounds.
         """
-        return predicates.ray_exit(
-            np.asarray(origin, dtype=float),
-            np.asarray(direction, dtype=float),
-            self.starts,
-            self.ends,
-            self.eps,
-            self.diam,
-            stop_side,
+        return self._ray_shooter.shoot(
+            np.asarray(origin, dtype=float), np.asarray(direction, dtype=float), stop_side
         )
+
+    @cached_property
+    def _ray_shooter(self) -> predicates.RayShooter:
+        """The compiled :func:`predicates.ray_exit` with this polygon's edges (issue 15)."""
+        return predicates.RayShooter(self.starts, self.ends, self.eps, self.diam)
 
     # ------------------------------------------------------------ boundary positions
     def arc_position(self, where: float) -> float:
@@ -218,12 +218,28 @@ class Environment:
         the region bounded by the chain and the chord.
         """
         length = self.chain_length(start, end)
-        offsets = (self.cumulative[:-1] - start) % self.perimeter
-        inner = np.nonzero((offsets > self.eps) & (offsets < length - self.eps))[0]
-        inner = inner[np.argsort(offsets[inner])]
+        inner = self._chain_inner(start, length)
         return np.vstack(
             [self.point_at(start)[None, :], self.vertices[inner], self.point_at(end)[None, :]]
         )
+
+    def _chain_inner(self, start: float, length: float) -> NDArray[np.intp]:
+        """The vertices strictly inside the chain of ``length`` from ``start``, CCW order.
+
+        That is ``inner[argsort(offsets[inner])]`` for the offsets ``(cumulative - start)
+        % perimeter`` of the vertices with ``eps < offset < length - eps``: compiled
+        (:func:`_chain_inner_kernel`, the offsets are a rotation of an increasing
+        sequence, so no sort), with the numpy form where the rotated offsets are not
+        strictly increasing (ties, which the sort would order arbitrarily).
+        """
+        inner, ok = _chain_inner_kernel(
+            self.cumulative, float(start), float(length), self.eps, self.perimeter
+        )
+        if ok:
+            return inner
+        offsets = (self.cumulative[:-1] - start) % self.perimeter
+        inner = np.nonzero((offsets > self.eps) & (offsets < length - self.eps))[0]
+        return inner[np.argsort(offsets[inner])]
 
     def chain_contains(self, outer: Pocket, inner: Pocket) -> bool:
         """Whether ``inner``'s chain lies within ``outer``'s chain (pocket inclusion)."""
@@ -262,22 +278,21 @@ class Environment:
         d = chord_arr[1] - chord_arr[0]
         norm = float(np.hypot(*d))
         length = self.chain_length(start, end)
-        offsets = (self.cumulative[:-1] - start) % self.perimeter
-        inner = np.nonzero((offsets > self.eps) & (offsets < length - self.eps))[0]
-        inner = inner[np.argsort(offsets[inner])]
+        inner = self._chain_inner(start, length)
         if norm <= self.eps or inner.size == 0:
             return float(start % self.perimeter), float(end % self.perimeter)
-        on_line = np.abs(predicates.cross2(d[None, :], self.vertices[inner] - chord_arr[0])) <= (
-            self.eps * norm
-        )
         # the chain's endpoints lie on the chord, so a run of on-line vertices at either
-        # end means the boundary runs along the chord's line there
-        lo = 0
-        while lo < inner.size and on_line[lo]:
-            lo += 1
-        hi = inner.size
-        while hi > lo and on_line[hi - 1]:
-            hi -= 1
+        # end means the boundary runs along the chord's line there (compiled: only the
+        # runs are tested, not the whole chain)
+        lo, hi = _on_line_runs(
+            self.vertices,
+            inner,
+            float(chord_arr[0, 0]),
+            float(chord_arr[0, 1]),
+            float(d[0]),
+            float(d[1]),
+            self.eps * norm,
+        )
         new_start = float(self.cumulative[inner[lo - 1]]) if lo > 0 else start
         new_end = float(self.cumulative[inner[hi]]) if hi < inner.size else end
         return float(new_start % self.perimeter), float(new_end % self.perimeter)
@@ -310,10 +325,10 @@ class Environment:
             return abs(float(d[0] * rel[1] - d[1] * rel[0])) <= self.eps * norm
 
         def walk(s: float, step: int) -> float:
-            half = 0.5 * self.perimeter
-            gap = np.abs((self.cumulative[:-1] - s + half) % self.perimeter - half)
-            k = int(np.argmin(gap))
-            if gap[k] > self.eps:
+            # the vertex nearest to s along the boundary (compiled: np.argmin of
+            # |(cumulative - s + half) % perimeter - half|, the same operations)
+            k, gap = _nearest_vertex_kernel(self.cumulative, float(s), self.perimeter)
+            if gap > self.eps:
                 return s  # inside an edge: no wall starts here
             for _ in range(self.n):
                 nk = (k + step) % self.n
@@ -407,14 +422,9 @@ class Environment:
         ends = np.array([c.pocket.end for c in cuts])
         outer_starts = np.array([chain[0] for chain in self._cut_chains])
         outer_ends = np.array([chain[1] for chain in self._cut_chains])
-        inc = _chain_inclusion(outer_starts, outer_ends, starts, ends, self.perimeter, self.eps)
-        # inc[i, j]: pocket j inside pocket i
-        equal = inc & inc.T
-        strict = inc & ~equal
-        idx = np.arange(len(cuts))
-        lower_twin = equal & (idx[None, :] < idx[:, None])  # an equal pocket with lower index
-        np.fill_diagonal(strict, False)
-        dominated = strict.any(axis=1) | lower_twin.any(axis=1)
+        dominated = _dominated_kernel(
+            outer_starts, outer_ends, starts, ends, self.perimeter, self.eps
+        )
         return tuple(c for c, d in zip(cuts, dominated, strict=True) if not d)
 
     def cuts_of(self, k: int) -> tuple[Cut, ...]:
@@ -524,3 +534,101 @@ def _chain_inclusion(
     off0 = np.where(off0 > perimeter - eps, off0 - perimeter, off0)
     inner_len = ((inner_end - inner_start) % perimeter)[None, :]
     return (off0 >= -eps) & (off0 + inner_len <= length[:, None] + eps) & (off1 >= -eps)
+
+
+@njit
+def _chain_inclusion_one(os_i, oe_i, s_j, e_j, perimeter, eps):  # type: ignore[no-untyped-def]
+    """:func:`_chain_inclusion`'s entry (i, j), the same operations on scalars."""
+    length = (oe_i - os_i) % perimeter
+    off0 = (s_j - os_i) % perimeter
+    off1 = (e_j - os_i) % perimeter
+    if off0 > perimeter - eps:
+        off0 = off0 - perimeter
+    inner_len = (e_j - s_j) % perimeter
+    return off0 >= -eps and off0 + inner_len <= length + eps and off1 >= -eps
+
+
+@njit
+def _dominated_kernel(outer_start, outer_end, inner_start, inner_end, perimeter, eps):  # type: ignore[no-untyped-def]
+    """Per cut i: its pocket strictly contains another, or equals one of lower index.
+
+    ``inc[i, j]`` = :func:`_chain_inclusion` (pocket j inside pocket i); i is dominated
+    when some j != i has ``inc[i, j]`` and not ``inc[j, i]`` (strict), or both with j < i
+    (an equal pocket of lower index). The numpy form built the whole (c, c) matrix; this
+    stops at the first witness (issue 15).
+    """
+    c = outer_start.shape[0]
+    out = np.zeros(c, np.bool_)
+    for i in range(c):
+        for j in range(c):
+            if j == i:
+                continue
+            if not _chain_inclusion_one(
+                outer_start[i], outer_end[i], inner_start[j], inner_end[j], perimeter, eps
+            ):
+                continue
+            back = _chain_inclusion_one(
+                outer_start[j], outer_end[j], inner_start[i], inner_end[i], perimeter, eps
+            )
+            if not back or j < i:
+                out[i] = True
+                break
+    return out
+
+
+@njit
+def _chain_inner_kernel(cumulative, start, length, eps, perimeter):  # type: ignore[no-untyped-def]
+    """(inner, ok): Environment._chain_inner's vertices in CCW order, ok False on a tie."""
+    n = cumulative.shape[0] - 1
+    offsets = np.empty(n)
+    idx = np.empty(n, np.intp)
+    m = 0
+    first = 0
+    for k in range(n):
+        off = (cumulative[k] - start) % perimeter
+        if off > eps and off < length - eps:
+            offsets[m] = off
+            idx[m] = k
+            if off < offsets[first]:
+                first = m
+            m += 1
+    out = np.empty(m, np.intp)
+    for j in range(m):
+        out[j] = idx[(first + j) % m]
+        if j > 0 and not offsets[(first + j) % m] > offsets[(first + j - 1) % m]:
+            return out, False
+    return out, True
+
+
+@njit
+def _nearest_vertex_kernel(cumulative, s, perimeter):  # type: ignore[no-untyped-def]
+    """First argmin over vertices of |(cumulative - s + half) % perimeter - half|, and it."""
+    half = 0.5 * perimeter
+    best = 0
+    best_gap = np.inf
+    for k in range(cumulative.shape[0] - 1):
+        gap = abs((cumulative[k] - s + half) % perimeter - half)
+        if gap < best_gap:
+            best = k
+            best_gap = gap
+    return best, best_gap
+
+
+@njit
+def _on_line_runs(vertices, inner, x0, y0, d0, d1, tol):  # type: ignore[no-untyped-def]
+    """(lo, hi): inner[:lo] and inner[hi:] are the runs of vertices on the line through
+    (x0, y0) along d, ``|cross2(d, v - (x0, y0))| <= tol`` (Environment.chain_core)."""
+    m = inner.shape[0]
+    lo = 0
+    while lo < m:
+        v = inner[lo]
+        if not abs(d0 * (vertices[v, 1] - y0) - d1 * (vertices[v, 0] - x0)) <= tol:
+            break
+        lo += 1
+    hi = m
+    while hi > lo:
+        v = inner[hi - 1]
+        if not abs(d0 * (vertices[v, 1] - y0) - d1 * (vertices[v, 0] - x0)) <= tol:
+            break
+        hi -= 1
+    return lo, hi
