@@ -47,13 +47,13 @@ from proute.errors import OutsidePolygon
 from proute.geometry import predicates
 from proute.geometry.batch import (
     closest_pair,
-    covers_segments,
     grown_polygon,
     project_onto_segment,
     segments_in_polygon,
     tangent_mask,
 )
 from proute.geometry.fan import FanSight
+from proute.jit import njit
 
 if TYPE_CHECKING:
     from proute.geometry.environment import Environment, Pocket
@@ -313,17 +313,11 @@ class GeodesicIndex:
         tol = self.eps * lengths
         keep = ~(((s_before > tol) & (s_after < -tol)) | ((s_before < -tol) & (s_after > tol)))
         cand_a, cand_b = np.flatnonzero(keep[0]), np.flatnonzero(keep[1])
-        ka = cand_a.size
-        coords = np.empty((1 + ka + cand_b.size, 2, 2))
-        coords[0, 0], coords[0, 1] = a, b
-        coords[1 : 1 + ka, 0] = a
-        coords[1 : 1 + ka, 1] = pts[cand_a]
-        coords[1 + ka :, 0] = b
-        coords[1 + ka :, 1] = pts[cand_b]
-        seen = covers_segments(self.grown, coords)
-        if seen[0]:
+        # the compiled fan's booleans are GEOS's (covers_segments, fan.py), cheaper
+        if self.fan.sees_one(a, b):
             return direct
-        via_a, via_b = cand_a[seen[1 : 1 + ka]], cand_b[seen[1 + ka :]]
+        via_a = cand_a[self.fan.sees(a, pts[cand_a])] if cand_a.size else cand_a
+        via_b = cand_b[self.fan.sees(b, pts[cand_b])] if cand_b.size else cand_b
         if via_a.size == 0 or via_b.size == 0:
             return self._unreachable(a, b)
         via = lengths[0, via_a][:, None] + self.table[via_a][:, via_b] + lengths[1, via_b][None, :]
@@ -336,21 +330,29 @@ class GeodesicIndex:
         """min over visible first bends u of a and last bends w of b of the path length."""
         if sight_a.candidates.size == 0 or sight_b.candidates.size == 0:
             return self._unreachable(a, b)
-        via = (
-            sight_a.lengths[:, None]
-            + self.table[np.ix_(sight_a.candidates, sight_b.candidates)]
-            + sight_b.lengths[None, :]
-        )
+        # the path lengths via (u, w) are (|a - u| + G(u, w)) + |w - b|; the compiled
+        # rounds (_via_bounds) compute them on the fly instead of gathering the
+        # (|A|, |B|) matrix and reducing it three times per round (issue 15: that was
+        # most of a query at 1000 vertices once the fan tested the legs)
+        bound_a = np.empty(sight_a.candidates.size)
+        bound_b = np.empty(sight_b.candidates.size)
         chunk = _LAZY_CHUNK
-        while lazy:
-            open_a = sight_a.status >= 0  # not known hidden
-            open_b = sight_b.status >= 0
-            if not open_a.any() or not open_b.any():
+        while True:
+            if lazy and (not (sight_a.status >= 0).any() or not (sight_b.status >= 0).any()):
                 return self._unreachable(a, b)
-            bound_a = np.where(open_a, via[:, open_b].min(axis=1), np.inf)
-            bound_b = np.where(open_b, via[open_a, :].min(axis=0), np.inf)
-            seen_a, seen_b = sight_a.status == 1, sight_b.status == 1
-            best = via[np.ix_(seen_a, seen_b)].min() if seen_a.any() and seen_b.any() else np.inf
+            best = _via_bounds(
+                sight_a.lengths,
+                sight_b.lengths,
+                sight_a.candidates,
+                sight_b.candidates,
+                self.table,
+                sight_a.status,
+                sight_b.status,
+                bound_a,
+                bound_b,
+            )
+            if not lazy:
+                break
             todo_a = np.nonzero((sight_a.status == 0) & (bound_a < best))[0]
             todo_b = np.nonzero((sight_b.status == 0) & (bound_b < best))[0]
             if todo_a.size == 0 and todo_b.size == 0:
@@ -359,10 +361,9 @@ class GeodesicIndex:
             todo_b = todo_b[np.argsort(bound_b[todo_b])[:chunk]]
             self._resolve_with(sight_a, todo_a, sight_b, todo_b)
             chunk *= 2
-        seen_a, seen_b = sight_a.status == 1, sight_b.status == 1
-        if not seen_a.any() or not seen_b.any():
+        if not (sight_a.status == 1).any() or not (sight_b.status == 1).any():
             return self._unreachable(a, b)
-        result = float(via[np.ix_(seen_a, seen_b)].min())
+        result = float(best)
         return result if np.isfinite(result) else self._unreachable(a, b)
 
     def _sight(self, x: FloatArray) -> _PointSight:
@@ -411,18 +412,15 @@ class GeodesicIndex:
         Returns whether a sees b (False when [a, b] was not asked).
         """
         extra = 0 if a is None else 1
-        ka, kb = which_a.size, which_b.size
-        coords = np.empty((extra + ka + kb, 2, 2))
-        if a is not None:
-            coords[0, 0], coords[0, 1] = a, b
-        coords[extra : extra + ka, 0] = sight_a.point
-        coords[extra : extra + ka, 1] = self.points[sight_a.candidates[which_a]]
-        coords[extra + ka :, 0] = sight_b.point
-        coords[extra + ka :, 1] = self.points[sight_b.candidates[which_b]]
-        seen = covers_segments(self.grown, coords)
-        sight_a.status[which_a] = np.where(seen[extra : extra + ka], 1, -1)
-        sight_b.status[which_b] = np.where(seen[extra + ka :], 1, -1)
-        return bool(extra and seen[0])
+        # two fans (from a and from b) and [a, b]: the compiled fan gives GEOS's booleans
+        # (covers_segments on the same segments, fan.py) 13-33x cheaper (issue 15)
+        if which_a.size:
+            seen_a = self.fan.sees(sight_a.point, self.points[sight_a.candidates[which_a]])
+            sight_a.status[which_a] = np.where(seen_a, 1, -1)
+        if which_b.size:
+            seen_b = self.fan.sees(sight_b.point, self.points[sight_b.candidates[which_b]])
+            sight_b.status[which_b] = np.where(seen_b, 1, -1)
+        return bool(extra and self.fan.sees_one(a, b))
 
     # ------------------------------------------------------------------ chords
     def chord_distances(self, chord: Any) -> ChordDistances:
@@ -625,6 +623,39 @@ class GeodesicIndex:
                     point=[float(p[0]), float(p[1])],
                 )
         return float("inf")
+
+
+@njit
+def _via_bounds(la, lb, ca, cb, table, status_a, status_b, bound_a, bound_b):  # type: ignore[no-untyped-def]
+    """One round of GeodesicIndex._best_via: the best path over seen legs, and bounds.
+
+    ``via[u, w] = (la[u] + table[ca[u], cb[w]]) + lb[w]`` (the numpy form's operations).
+    Fills ``bound_a[u]`` with the least ``via[u, w]`` over the legs w of b not known
+    hidden (status >= 0), for u not known hidden (``inf`` otherwise), ``bound_b``
+    likewise, and returns the least ``via`` over the pairs of seen legs (status 1), or
+    ``inf``.
+    """
+    bound_a[:] = np.inf
+    bound_b[:] = np.inf
+    best = np.inf
+    for u in range(ca.shape[0]):
+        if status_a[u] < 0:
+            continue
+        row = table[ca[u]]
+        lu = la[u]
+        low = np.inf
+        for w in range(cb.shape[0]):
+            if status_b[w] < 0:
+                continue
+            v = (lu + row[cb[w]]) + lb[w]
+            if v < low:
+                low = v
+            if v < bound_b[w]:
+                bound_b[w] = v
+            if status_a[u] == 1 and status_b[w] == 1 and v < best:
+                best = v
+        bound_a[u] = low
+    return best
 
 
 def _point(x: Any) -> FloatArray:
