@@ -220,8 +220,28 @@ class ValidityChecker:
             m = max(1, int(np.ceil(length / spacing)))
             t = np.arange(m) / m
             pts.append(a[None, :] + t[:, None] * (b - a)[None, :])
-        self._samples = cKDTree(np.vstack(pts))
+        samples = np.vstack(pts)
+        self._samples = cKDTree(samples)
         self._slack = 0.5 * spacing + env.eps
+        # the same samples in a CSR grid, for the compiled clearance (_clearance_kernel):
+        # cell (i, j) holds samples _sample_start[i * sny + j] : _sample_start[... + 1]
+        s_cell = env.diam / 64.0
+        s_origin = samples.min(axis=0)
+        ij = np.floor((samples - s_origin) / s_cell).astype(np.int64)
+        snx, sny = int(ij[:, 0].max()) + 1, int(ij[:, 1].max()) + 1
+        key = ij[:, 0] * sny + ij[:, 1]
+        order = np.argsort(key, kind="stable")
+        self._sample_grid = (
+            np.ascontiguousarray(samples[order, 0]),
+            np.ascontiguousarray(samples[order, 1]),
+            np.searchsorted(key[order], np.arange(snx * sny + 1)).astype(np.int64),
+            float(s_origin[0]),
+            float(s_origin[1]),
+            float(s_cell),
+            snx,
+            sny,
+            float(self._slack),
+        )
         self._cell = cell or env.diam / 32.0
         self._origin = np.array(env.bounds[:2]) - env.eps
         lo = np.floor((np.minimum(env.starts, env.ends) - self._origin) / self._cell).astype(int)
@@ -266,7 +286,16 @@ class ValidityChecker:
         )
 
     def clearance(self, point: FloatArray) -> float:
-        """Lower bound of the distance from an interior point to the boundary."""
+        """Lower bound of the distance from an interior point to the boundary.
+
+        The nearest boundary sample's distance minus the samples' slack, compiled
+        (:func:`_clearance_kernel`, a ring search of the samples' grid); the same value
+        as :meth:`clearance_reference`'s KD-tree query (tests/test_rrt_kernels.py).
+        """
+        return float(_clearance_kernel(float(point[0]), float(point[1]), *self._sample_grid))
+
+    def clearance_reference(self, point: FloatArray) -> float:
+        """:meth:`clearance` with scipy's KD-tree over the samples (the test oracle)."""
         d, _ = self._samples.query(point)
         return max(0.0, float(d) - self._slack)
 
@@ -337,6 +366,45 @@ class ValidityChecker:
             t = side_a[proper] / (side_a[proper] - side_b[proper])
             return float(t.min())
         return None if self.env.segment_in_polygon(a, b) else 0.0
+
+
+@njit
+def _clearance_kernel(x, y, sx, sy, start, ox, oy, cell, nx, ny, slack):  # type: ignore[no-untyped-def]
+    """``max(0, d - slack)`` for d the distance from (x, y) to the nearest sample.
+
+    Rings of grid cells around (x, y)'s cell, until the best distance found is no more
+    than the distance to any cell not yet scanned (r cells away: at least r * cell; a
+    relative margin covers rounding). d is ``sqrt(dx * dx + dy * dy)`` of the nearest
+    sample, the value scipy's cKDTree returns.
+    """
+    ci = min(max(math.floor((x - ox) / cell), 0), nx - 1)
+    cj = min(max(math.floor((y - oy) / cell), 0), ny - 1)
+    best = np.inf
+    reach = max(nx, ny)
+    for r in range(reach + 1):
+        for i in range(ci - r, ci + r + 1):
+            if i < 0 or i >= nx:
+                continue
+            edge_i = i == ci - r or i == ci + r
+            for j in range(cj - r, cj + r + 1):
+                if j < 0 or j >= ny:
+                    continue
+                if not edge_i and j != cj - r and j != cj + r:
+                    continue  # inside the ring: scanned before
+                c = i * ny + j
+                for k in range(start[c], start[c + 1]):
+                    dx = sx[k] - x
+                    dy = sy[k] - y
+                    d2 = dx * dx + dy * dy
+                    if d2 < best:
+                        best = d2
+        # an unscanned cell is r + 1 or more cells away along one axis, so at least
+        # r * cell from (x, y) (also when (x, y) lies outside the grid's box: its cell
+        # index is clamped toward it)
+        bound = r * cell
+        if best <= bound * bound * (1.0 - 1e-9):
+            break
+    return max(0.0, math.sqrt(best) - slack)
 
 
 @njit
@@ -448,14 +516,33 @@ def _first_cut_crossing(
 @njit
 def _first_crossing_kernel(a0, a1, b0, b1, cut_a, cut_b, tol):  # type: ignore[no-untyped-def]
     """:func:`_first_cut_crossing_reference` per cut: (any hit, hit ids, t)."""
+    k = cut_a.shape[0]
+    t_hit = np.empty(k)
+    hit, t, limit = _first_open_crossing(
+        a0, a1, b0, b1, cut_a, cut_b, np.ones(k, np.bool_), tol, t_hit
+    )
+    if not hit:
+        return False, np.zeros(0, dtype=np.int64), 0.0
+    return True, np.nonzero(t_hit <= limit)[0].astype(np.int64), t
+
+
+@njit
+def _first_open_crossing(a0, a1, b0, b1, cut_a, cut_b, open_cuts, tol, t_hit):  # type: ignore[no-untyped-def]
+    """:func:`_first_crossing_kernel` on the cuts with ``open_cuts`` set, in place.
+
+    The same operations per cut; fills ``t_hit`` (``inf`` for cuts not hit or not open)
+    and returns (any hit, min(t_min, 1), t_min + tol_t): the hit cuts are the open
+    ones with ``t_hit <= t_min + tol_t``.
+    """
     d0 = b0 - a0
     d1 = b1 - a1
     length = math.hypot(d0, d1)
     tol_t = tol / max(length, tol)
-    k = cut_a.shape[0]
-    t_hit = np.full(k, np.inf)
     t_min = np.inf
-    for c in range(k):
+    for c in range(cut_a.shape[0]):
+        t_hit[c] = np.inf
+        if not open_cuts[c]:
+            continue
         e0 = cut_b[c, 0] - cut_a[c, 0]
         e1 = cut_b[c, 1] - cut_a[c, 1]
         denom = d0 * e1 - d1 * e0
@@ -471,9 +558,78 @@ def _first_crossing_kernel(a0, a1, b0, b1, cut_a, cut_b, tol):  # type: ignore[n
             if t < t_min:
                 t_min = t
     if t_min == np.inf:
-        return False, np.zeros(0, dtype=np.int64), 0.0
-    ids = np.nonzero(t_hit <= t_min + tol_t)[0].astype(np.int64)
-    return True, ids, min(t_min, 1.0)
+        return False, 0.0, 0.0
+    return True, min(t_min, 1.0), t_min + tol_t
+
+
+@njit
+def _py_hypot(x, y):  # type: ignore[no-untyped-def]
+    """Python's ``math.hypot(x, y)``, bit for bit: CPython 3.11's ``vector_norm``
+    (Modules/mathmodule.c: power-of-two scaling, Veltkamp-Dekker squaring, compensated
+    sum, one differential correction of the square root).
+
+    numba's ``math.hypot`` is C's hypot, which differs from Python's in the last bit for
+    ~0.3 % of inputs (measured): the compiled RRT steps would then not be the Python
+    steps. Checked against ``math.hypot`` in tests/test_rrt_kernels.py (CPython 3.12
+    computes the squares with fma instead; both are correctly rounded but for rare
+    inputs, so they agree but for those).
+    """
+    x = abs(x)
+    y = abs(y)
+    if math.isinf(x) or math.isinf(y):
+        return math.inf
+    if math.isnan(x) or math.isnan(y):
+        return math.nan
+    big = x if x > y else y
+    if big == 0.0:
+        return big
+    _, max_e = math.frexp(big)
+    t27 = 134217729.0  # ldexp(1.0, 27) + 1.0
+    csum = 1.0
+    frac1 = 0.0
+    frac2 = 0.0
+    frac3 = 0.0
+    if max_e < -1023:  # subnormal: divide by the maximum instead of scaling
+        for v in (x, y):
+            v = v / big
+            v = v * v
+            old = csum
+            csum += v
+            frac1 += (old - csum) + v
+        return big * math.sqrt(csum - 1.0 + frac1)
+    scale = math.ldexp(1.0, -max_e)
+    for v in (x, y):
+        v = v * scale
+        t = v * t27
+        hi = t - (t - v)
+        lo = v - hi
+        v = hi * hi
+        old = csum
+        csum += v
+        frac1 += (old - csum) + v
+        v = 2.0 * hi * lo
+        old = csum
+        csum += v
+        frac2 += (old - csum) + v
+        frac3 += lo * lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2 + frac3))
+    t = h * t27
+    hi = t - (t - h)
+    lo = h - hi
+    v = -hi * hi
+    old = csum
+    csum += v
+    frac1 += (old - csum) + v
+    v = -2.0 * hi * lo
+    old = csum
+    csum += v
+    frac2 += (old - csum) + v
+    v = -lo * lo
+    old = csum
+    csum += v
+    frac3 += (old - csum) + v
+    v = csum - 1.0 + (frac1 + frac2 + frac3)
+    return (h + v / (2.0 * h)) / scale
 
 
 def _first_cut_crossing_reference(
@@ -525,18 +681,37 @@ class _Tree:
     def with_capacity(cls, capacity: int) -> _Tree:
         return cls(np.empty((capacity, 2)), np.empty(capacity, dtype=np.int64), np.empty(capacity))
 
-    def add(self, point: FloatArray, parent: int, clearance: float) -> int:
+    def reserve(self) -> None:
+        """Make room for at least one more vertex (doubling the arrays when full)."""
         if self.size == len(self.points):
             grow = len(self.points)
             self.points = np.vstack([self.points, np.empty((grow, 2))])
             self.parent = np.concatenate([self.parent, np.empty(grow, dtype=np.int64)])
             self.clearance = np.concatenate([self.clearance, np.empty(grow)])
+
+    def add(self, point: FloatArray, parent: int, clearance: float = math.nan) -> int:
+        """Append a vertex; its clearance is computed when first asked (NaN: not yet)."""
+        self.reserve()
         i = self.size
         self.points[i] = point
         self.parent[i] = parent
         self.clearance[i] = clearance
         self.size += 1
         return i
+
+    def clearance_of(self, i: int, checker: ValidityChecker) -> float:
+        """Vertex i's clearance (:meth:`ValidityChecker.clearance`), computed on first use.
+
+        Lazy (issue 15): the clearance only serves the steps from a vertex, when it is the
+        nearest to a sample, and many vertices never are; the KD-tree query per added
+        vertex was half of :func:`grow_rrt`. The value is the same function of the point,
+        so the tree is the same.
+        """
+        c = float(self.clearance[i])
+        if c != c:  # NaN: not computed yet
+            c = checker.clearance(self.points[i])
+            self.clearance[i] = c
+        return c
 
     def route(self) -> Route:
         n = self.size
@@ -595,7 +770,7 @@ def grow_rrt(
     tree = _Tree.with_capacity(1024)
     first = int(rng.integers(len(cuts)))
     start = cut_a[first] + rng.random() * (cut_b[first] - cut_a[first])
-    root = tree.add(start, -1, checker.clearance(start))
+    root = tree.add(start, -1)
     for c in sorted({first, *_cuts_through(start, cut_a, cut_b, tol).tolist()}):
         tree.coverage[c] = root
         unvisited[c] = False
@@ -605,7 +780,81 @@ def grow_rrt(
     iterations = 0
     status: Status = "success"
     eps = env.eps
-    while unvisited.any():
+    n_open = int(np.count_nonzero(unvisited))
+    # (cut, vertex) of the coverage points the compiled block loop adds, in order
+    covered = np.empty((len(cuts), 2), dtype=np.int64)
+    # the fixed arguments of _grow_block after the block's own
+    fixed = (
+        cut_a,
+        cut_b,
+        float(tol),
+        float(step),
+        float(eps),
+        bool(truncate),
+        covered,
+        checker._grid,
+        checker._sample_grid,
+    )
+
+    def aim_biased(j0: int) -> None:
+        """The points of the biased samples j0, j0 + 1, ... of the block (uniform points
+        of the cuts open now) and their nearest vertices from the current KD-tree, in one
+        query. Re-aimed whenever a cut is reached (its samples then pick among fewer
+        cuts), so each biased sample picks among the cuts open at its iteration, as the
+        first form of the loop did."""
+        if not COMPILED_STEPS:
+            return
+        idx = np.nonzero(biased[j0:])[0] + j0
+        if idx.size == 0 or not n_open:
+            return
+        open_ids = np.nonzero(unvisited)[0]
+        c = open_ids[(picks[idx] * len(open_ids)).astype(np.int64)]
+        samples[idx] = cut_a[c] + along[idx, None] * (cut_b[c] - cut_a[c])
+        d, i = kd.query(samples[idx])
+        d_kd[idx] = d
+        i_kd[idx] = i
+        base[idx] = kd_size
+
+    def python_iteration(j: int) -> None:
+        """Iteration j of the block in Python: a step the exact predicate decides (code
+        2), or every step when COMPILED_STEPS is False (the first form of the loop: a
+        biased sample's nearest vertex from the current KD-tree)."""
+        nonlocal kd, kd_size
+        if biased[j] and not COMPILED_STEPS:
+            open_ids = np.nonzero(unvisited)[0]
+            c = int(open_ids[int(picks[j] * len(open_ids))])
+            x_rand = cut_a[c] + along[j] * (cut_b[c] - cut_a[c])
+            nearest = _nearest(kd, kd_size, tree, x_rand)
+        else:
+            x_rand = samples[j]
+            nearest = _nearest_from(int(i_kd[j]), float(d_kd[j]), int(base[j]), tree, x_rand)
+        x_near = tree.points[nearest]
+        dx, dy = float(x_rand[0] - x_near[0]), float(x_rand[1] - x_near[1])
+        dist = math.hypot(dx, dy)
+        if dist <= eps:
+            return
+        if dist <= step:
+            x_new = x_rand
+        else:
+            x_new = x_near + (step / dist) * np.array([dx, dy])
+        x_new = _steer_valid(checker, x_near, x_new, tree.clearance_of(nearest, checker), truncate)
+        if x_new is None:
+            return
+        open_ids = np.nonzero(unvisited)[0]
+        crossing = _first_cut_crossing(x_near, x_new, cut_a[open_ids], cut_b[open_ids], tol)
+        if crossing is not None:
+            ids, t = crossing
+            x_new = x_near + t * (x_new - x_near)
+        i = tree.add(x_new, nearest)
+        if crossing is not None:
+            for c in open_ids[ids].tolist():
+                tree.coverage[c] = i
+                unvisited[c] = False
+        if tree.size - kd_size >= _rebuild_after(kd_size):
+            kd = cKDTree(tree.points[: tree.size])
+            kd_size = tree.size
+
+    while n_open:
         if iterations >= options.max_iterations:
             status = "exhausted_iterations"
             break
@@ -620,45 +869,57 @@ def grow_rrt(
         uniform = lo + rng.random((block, 2)) * (hi - lo)
         along = rng.random(block)
         picks = rng.random(block)
-        block_kd_size = kd_size
         d_kd, i_kd = kd.query(uniform)
-        for j in range(block):
-            if not unvisited.any():
-                break
-            iterations += 1
-            if biased[j]:
-                open_ids = np.nonzero(unvisited)[0]
-                c = int(open_ids[int(picks[j] * len(open_ids))])
-                x_rand = cut_a[c] + along[j] * (cut_b[c] - cut_a[c])
-                nearest = _nearest(kd, kd_size, tree, x_rand)
-            else:
-                x_rand = uniform[j]
-                nearest = _nearest_from(int(i_kd[j]), float(d_kd[j]), block_kd_size, tree, x_rand)
-            x_near = tree.points[nearest]
-            dx, dy = float(x_rand[0] - x_near[0]), float(x_rand[1] - x_near[1])
-            dist = math.hypot(dx, dy)
-            if dist <= eps:
+        # per sample: the point, and its nearest vertex among the first base[j] tree
+        # vertices (a KD-tree answer; the vertices added since are scanned per sample)
+        samples = uniform.copy()
+        base = np.full(block, kd_size, dtype=np.int64)
+        aim_biased(0)
+        j = 0
+        while j < block and n_open:
+            if not COMPILED_STEPS:  # the Python loop (the test oracle of _grow_block)
+                iterations += 1
+                python_iteration(j)
+                n_open = int(np.count_nonzero(unvisited))
+                j += 1
                 continue
-            if dist <= step:
-                x_new = x_rand
-            else:
-                x_new = x_near + (step / dist) * np.array([dx, dy])
-            x_new = _steer_valid(checker, x_near, x_new, float(tree.clearance[nearest]), truncate)
-            if x_new is None:
-                continue
-            open_ids = np.nonzero(unvisited)[0]
-            crossing = _first_cut_crossing(x_near, x_new, cut_a[open_ids], cut_b[open_ids], tol)
-            if crossing is not None:
-                ids, t = crossing
-                x_new = x_near + t * (x_new - x_near)
-            i = tree.add(x_new, nearest, checker.clearance(x_new))
-            if crossing is not None:
-                for c in open_ids[ids].tolist():
-                    tree.coverage[c] = i
-                    unvisited[c] = False
-            if tree.size - kd_size >= max(64, kd_size // 4):
+            # the block's steps run compiled (_grow_block, the same operations as
+            # python_iteration) until one needs Python, the KD-tree or more room
+            tree.reserve()
+            j_next, event, size, n_cov = _grow_block(
+                j,
+                block,
+                samples,
+                i_kd,
+                d_kd,
+                base,
+                kd_size,
+                tree.points,
+                tree.parent,
+                tree.clearance,
+                tree.size,
+                unvisited,
+                *fixed,
+            )
+            iterations += j_next - j
+            tree.size = size
+            for c, i in covered[:n_cov].tolist():
+                tree.coverage[c] = i
+            n_open -= n_cov
+            j = j_next
+            if event == _EV_REBUILD:
                 kd = cKDTree(tree.points[: tree.size])
                 kd_size = tree.size
+            elif event == _EV_PYTHON:
+                iterations += 1
+                open_before = n_open
+                python_iteration(j)
+                n_open = int(np.count_nonzero(unvisited))
+                j += 1
+                if n_open < open_before:
+                    aim_biased(j)
+            if n_cov:
+                aim_biased(j)  # the open cuts changed: re-aim the biased samples left
     return RRTResult(
         status=status,
         route=tree.route(),
@@ -670,6 +931,160 @@ def grow_rrt(
 
 #: Samples drawn (and nearest-neighbour queries batched) per block of Algorithm 1.
 SAMPLE_BLOCK = 256
+#: The KD-tree over the first kd_size vertices is rebuilt once the vertices added since
+#: (scanned per sample) reach max(64, kd_size // REBUILD_FRACTION). It was 4: with trees
+#: of 10^5 vertices (500-1000-vertex polygons) the scan of up to a quarter of the tree
+#: per sample made an iteration O(tree size), most of a long run (issue 15); 16 scans a
+#: sixteenth, for a rebuild (O(N log N)) four times as often. The nearest vertex is the
+#: same (both are exact).
+REBUILD_FRACTION = 16
+
+
+@njit
+def _rebuild_after(kd_size):  # type: ignore[no-untyped-def]
+    """Vertices added since the KD-tree's build at which it is rebuilt."""
+    return max(64, kd_size // REBUILD_FRACTION)
+
+
+#: Run the block's steps compiled (:func:`_grow_block`); False runs every step in Python
+#: (``python_iteration`` in :func:`grow_rrt`, the loop's first form): the same tree, the
+#: tests' oracle.
+COMPILED_STEPS = True
+
+#: _grow_block's events: the block is done, every cut is reached or a cut was reached
+#: (the biased samples left re-aim), iteration j needs Python (the exact predicate), the
+#: KD-tree is due for a rebuild (after iteration j - 1), the tree's arrays are full.
+_EV_END = 0
+_EV_PYTHON = 1
+_EV_REBUILD = 2
+_EV_FULL = 3
+
+
+@njit
+def _grow_block(  # type: ignore[no-untyped-def]
+    j,
+    block,
+    samples,
+    i_kd,
+    d_kd,
+    base,
+    kd_size,
+    points,
+    parent,
+    clearance,
+    size,
+    unvisited,
+    cut_a,
+    cut_b,
+    tol,
+    step,
+    eps,
+    truncate,
+    covered,
+    grid,
+    sample_grid,
+):
+    """grow_rrt's iterations j, j + 1, ... of a block, compiled: (next j, event, tree
+    size, coverage points written to ``covered``).
+
+    Why (issue 15): the per-iteration Python around the compiled kernels was most of
+    what the clearance queries left of :func:`grow_rrt`. The same operations as the
+    Python iteration, in the same order: the nearest vertex from a KD-tree answer over
+    the first ``base[j]`` vertices and the tail scan (:func:`_nearest_from`), Python's
+    ``math.hypot`` (:func:`_py_hypot`, CPython 3.11's algorithm: numba's differs in the
+    last bit), :func:`_steer_valid` on :func:`_blocked_kernel`, the lazy clearance
+    (:func:`_clearance_kernel`), :func:`_first_crossing_kernel` over the unvisited
+    cuts, so the same tree. The one difference from the loop's first form: a biased
+    sample's nearest vertex comes from the KD-tree of when it was aimed plus the tail
+    scan, not from the current KD-tree; both are the nearest vertex, and only an exact
+    tie (or one within the rounding of a KD-tree distance squared) could pick another
+    (none in the plan checks over seeds 0-2, see the commit). It stops before an
+    iteration it cannot do (a step for the exact predicate: ``_EV_PYTHON``; full
+    arrays: ``_EV_FULL``), after one that makes the KD-tree due for a rebuild
+    (``_EV_REBUILD``) or reaches a cut, and when every cut is reached or the block ends
+    (``_EV_END``).
+    """
+    n_cov = 0
+    n_open = 0
+    for c in range(unvisited.shape[0]):
+        if unvisited[c]:
+            n_open += 1
+    capacity = points.shape[0]
+    t_hit = np.empty(unvisited.shape[0])
+    while j < block:
+        if n_open == 0:
+            return j, _EV_END, size, n_cov
+        if size == capacity:
+            return j, _EV_FULL, size, n_cov
+        rx = samples[j, 0]
+        ry = samples[j, 1]
+        nearest = i_kd[j]
+        if size > base[j]:
+            tail, d2 = _tail_nearest(points, base[j], size, rx, ry)
+            if d2 < d_kd[j] * d_kd[j]:
+                nearest = tail
+        ax = points[nearest, 0]
+        ay = points[nearest, 1]
+        dx = rx - ax
+        dy = ry - ay
+        dist = _py_hypot(dx, dy)
+        if dist <= eps:
+            j += 1
+            continue
+        if dist <= step:
+            bx = rx
+            by = ry
+        else:
+            f = step / dist
+            bx = ax + f * dx
+            by = ay + f * dy
+        c_a = clearance[nearest]
+        if c_a != c_a:
+            c_a = _clearance_kernel(ax, ay, *sample_grid)
+            clearance[nearest] = c_a
+        code, t = _blocked_kernel(ax, ay, bx, by, c_a, *grid)
+        if code == 2:
+            return j, _EV_PYTHON, size, n_cov
+        if code == 1:
+            if not truncate or t * TRUNCATE_KEEP < MIN_TRUNCATED:
+                j += 1
+                continue
+            keep = t * TRUNCATE_KEEP
+            ex = ax + keep * (bx - ax)
+            ey = ay + keep * (by - ay)
+            code, t = _blocked_kernel(ax, ay, ex, ey, c_a, *grid)
+            if code == 2:
+                return j, _EV_PYTHON, size, n_cov
+            if code != 0:
+                j += 1
+                continue
+            bx = ex
+            by = ey
+        hit, t_cut, limit = _first_open_crossing(
+            ax, ay, bx, by, cut_a, cut_b, unvisited, tol, t_hit
+        )
+        if hit:
+            bx = ax + t_cut * (bx - ax)
+            by = ay + t_cut * (by - ay)
+        points[size, 0] = bx
+        points[size, 1] = by
+        parent[size] = nearest
+        clearance[size] = np.nan
+        if hit:
+            for c in range(unvisited.shape[0]):
+                if unvisited[c] and t_hit[c] <= limit:
+                    covered[n_cov, 0] = c
+                    covered[n_cov, 1] = size
+                    n_cov += 1
+                    unvisited[c] = False
+                    n_open -= 1
+        size += 1
+        j += 1
+        if size - kd_size >= _rebuild_after(kd_size):
+            return j, _EV_REBUILD, size, n_cov
+        if hit:
+            return j, _EV_END, size, n_cov  # the open cuts changed: biased samples re-aim
+    return j, _EV_END, size, n_cov
 
 
 def _nearest_from(best: int, best_d: float, kd_size: int, tree: _Tree, x: FloatArray) -> int:
@@ -770,7 +1185,7 @@ def extend_to_regions(
     tree.coverage = dict(route.coverage)
     index = route.index
     for i, p in enumerate(route.vertices):
-        tree.add(p, int(index.parent[i]), checker.clearance(p))
+        tree.add(p, int(index.parent[i]))
     if len(route.edges) != route.n_vertices - 1:
         raise ValueError("route is not a tree")
     lo = np.array(env.bounds[:2])
@@ -801,7 +1216,7 @@ def extend_to_regions(
         if dist <= env.eps:
             continue
         x_new = x_rand if dist <= step else x_near + (step / dist) * delta
-        x_new = _steer_valid(checker, x_near, x_new, float(tree.clearance[nearest]), truncate)
+        x_new = _steer_valid(checker, x_near, x_new, tree.clearance_of(nearest, checker), truncate)
         if x_new is None:
             continue
         seg = shapely.LineString([x_near, x_new])
@@ -815,7 +1230,7 @@ def extend_to_regions(
                 hit_key, hit_t = key, t
         if hit_key is not None:
             x_new = x_near + hit_t * (x_new - x_near)
-        i = tree.add(x_new, nearest, checker.clearance(x_new))
+        i = tree.add(x_new, nearest)
         if hit_key is not None:
             reached[hit_key] = i
             open_keys.remove(hit_key)
@@ -837,7 +1252,13 @@ def _coords(geom: shapely.Geometry) -> list[tuple[float, float]]:
 
 
 def warm_up() -> None:
-    """Compile (or load from numba's cache) the RRT's kernels, with a planner's arg types."""
+    """Compile (or load from numba's cache) the RRT's kernels, with a planner's arg types.
+
+    A short :func:`grow_rrt` on an L-shaped room compiles the block loop
+    (:func:`_grow_block`, the clearance and crossing kernels) with the types a planner
+    passes; the first plan of a process would otherwise pay the compilation inside its
+    time budget.
+    """
     square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
     checker = ValidityChecker(Environment(square))
     checker.blocked_at(np.array([0.5, 0.5]), np.array([0.9, 0.9]), 0.0)
@@ -847,3 +1268,6 @@ def warm_up() -> None:
     tree.add(np.zeros(2), -1, 0.0)
     tree.add(np.ones(2), 0, 0.0)
     _nearest_from(0, 1.0, 1, tree, np.full(2, 0.5))
+    room = Environment([[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [1.0, 1.0], [1.0, 2.0], [0.0, 2.0]])
+    for truncate in (False, True):
+        grow_rrt(room, seed=0, options=RRTOptions(max_iterations=300, truncate=truncate))
