@@ -1,7 +1,12 @@
-"""Geometry benchmark: construction, visibility and geodesic query times (issue 2).
+"""Geometry benchmark: construction, cuts, visibility and geodesic query times (issues 2, 15).
 
 Prints one plain-text table. Per polygon: n; Environment construction in ms (validation,
-cuts, essential cuts and every star region); ``visibility_polygon`` microseconds per
+cuts, essential cuts and every star region); the cuts alone (``env.cuts`` and
+``env.essential_cuts`` on a fresh Environment, best of 2) against the *ray-shot floor*:
+one vectorised numpy pass that shoots every edge-extension ray (two per reflex vertex)
+against every edge and keeps the first hit (:func:`ray_shot_floor`; no degeneracy
+rules, no pockets: what any cut computation must at least do), and their ratio (issue 15:
+the cuts should stay within 3x of it); ``visibility_polygon`` microseconds per
 query over 1000 seeded random interior points; ``geodesic_distance`` microseconds per
 query over 1000 point pairs (after the index is built; its build time is a column).
 Where the optional packages ``visilibity`` (needs swig) and ``extremitypathfinder``
@@ -9,7 +14,12 @@ import, they are timed on the first queries of the same sets and the ratio
 ``theirs / ours`` is printed (``n/a`` otherwise).
 
 Polygons: the shared benchmark polygons (``../shared/polygons``, skipped when absent) at
-about 40, 200 and 1000 vertices, plus a generated comb and spiral.
+about 40, 200 and 1000 vertices, plus generated combs (80 and 1000 vertices: long
+collinear wall runs) and spirals (82 and 802 vertices).
+
+extremitypathfinder pins numpy < 2; install it without its dependencies so that pip keeps
+the project's numpy: ``.venv/bin/pip install --no-deps extremitypathfinder`` (it runs on
+numpy 2; checked with 2.7.2).
 
 Run: ``.venv/bin/python bench/geometry.py``.
 """
@@ -18,6 +28,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -84,7 +95,9 @@ def polygons() -> list[tuple[str, list[list[float]]]]:
             if not data.get("holes"):
                 out.append((Path(rel).stem, data["vertices"]))
     out.append(("comb-20", comb(20)))
+    out.append(("comb-250", comb(250)))
     out.append(("spiral-40", spiral(40)))
+    out.append(("spiral-400", spiral(400)))
     return out
 
 
@@ -116,6 +129,49 @@ def build_ms(vertices: list[list[float]]) -> tuple[Environment, float]:
     for k in env.reflex_vertices:
         env.star_region(k)
     return env, (time.perf_counter() - start) * 1e3
+
+
+def ray_shot_floor(env: Environment) -> np.ndarray:
+    """First hit of every edge-extension ray, in one vectorised numpy pass (the floor).
+
+    For every reflex vertex v with neighbours u, w: the rays from v along v - u and v - w
+    against every edge (ray parameter t > 0, edge parameter in [0, 1]); returns the
+    (2r, 2) first hit points. Chunks of 64 rays keep the (64, n) temporaries in cache.
+    """
+    k = np.asarray(env.reflex_vertices, dtype=np.intp)
+    v = env.vertices[k]
+    u = np.concatenate([v - env.vertices[k - 1], v - env.vertices[(k + 1) % env.n]])
+    o = np.concatenate([v, v])
+    ex = env.ends[:, 0] - env.starts[:, 0]
+    ey = env.ends[:, 1] - env.starts[:, 1]
+    sx, sy = env.starts[:, 0], env.starts[:, 1]
+    first = np.empty(len(o))
+    for lo in range(0, len(o), 64):
+        ox, oy = o[lo : lo + 64, 0:1], o[lo : lo + 64, 1:2]
+        ux, uy = u[lo : lo + 64, 0:1], u[lo : lo + 64, 1:2]
+        rx, ry = sx - ox, sy - oy
+        den = ux * ey - uy * ex
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (rx * ey - ry * ex) / den
+            s = (rx * uy - ry * ux) / den
+        t[(s < 0.0) | (s > 1.0) | ~(t > 1e-12)] = np.inf
+        first[lo : lo + 64] = t.min(axis=1)
+    return o + first[:, None] * u
+
+
+def cuts_ms(vertices: list[list[float]]) -> tuple[float, float]:
+    """(cuts ms, ray-shot floor ms), each the best of 2 on a fresh Environment."""
+    cuts = floor = math.inf
+    for _ in range(2):
+        env = Environment(vertices)
+        _ = env.reflex_vertices
+        start = time.perf_counter()
+        _ = env.cuts, env.essential_cuts
+        cuts = min(cuts, time.perf_counter() - start)
+        start = time.perf_counter()
+        ray_shot_floor(env)
+        floor = min(floor, time.perf_counter() - start)
+    return cuts * 1e3, floor * 1e3
 
 
 def visilibity_timer(env: Environment) -> Callable[[np.ndarray], float] | None:
@@ -178,13 +234,17 @@ def fmt(value: float | None, digits: int = 1) -> str:
 
 def main() -> None:
     header = (
-        f"{'polygon':<22}{'n':>6}{'build ms':>10}{'vis us':>9}{'visil us':>10}{'ratio':>7}"
+        f"{'polygon':<22}{'n':>6}{'build ms':>10}{'cuts ms':>9}{'floor ms':>9}{'x floor':>8}"
+        f"{'vis us':>9}{'visil us':>10}{'ratio':>7}"
         f"{'geo idx ms':>11}{'geo us':>9}{'epf us':>10}{'ratio':>7}"
     )
+    _ = Environment(comb(3)).cuts  # compile (or load) the cut kernels outside the timings
+    print(f"load average {os.getloadavg()[0]:.2f} (1 min) at start")
     print(header)
     print("-" * len(header))
     for name, vertices in polygons():
         env, ms = build_ms(vertices)
+        c_ms, f_ms = cuts_ms(vertices)
         rng = np.random.default_rng(SEED)
         points = interior_points(env, QUERIES, rng)
         others = interior_points(env, QUERIES, rng)
@@ -198,11 +258,17 @@ def main() -> None:
         epf_us = epf(pairs[: THEIR_QUERIES // 4]) if epf is not None else None
         geo_ratio = epf_us / float(geo_us) if epf_us is not None and geo_us != "n/a" else None
         print(
-            f"{name:<22}{env.n:>6}{ms:>10.1f}{ours:>9.1f}{fmt(theirs):>10}"
+            f"{name:<22}{env.n:>6}{ms:>10.1f}{c_ms:>9.1f}{f_ms:>9.1f}{c_ms / f_ms:>8.1f}"
+            f"{ours:>9.1f}{fmt(theirs):>10}"
             f"{fmt(None if theirs is None else theirs / ours_few):>7}"
             f"{geo_build:>11}{geo_us:>9}{fmt(epf_us):>10}{fmt(geo_ratio):>7}"
         )
+    print(f"load average {os.getloadavg()[0]:.2f} (1 min) at end")
     print()
+    print(
+        "cuts ms: env.cuts + env.essential_cuts; floor ms: ray_shot_floor (every "
+        "edge-extension ray against every edge, one numpy pass); x floor = cuts / floor."
+    )
     print(
         f"vis us: ours per query ({QUERIES} seeded interior points); visil us: VisiLibity1 "
         f"on the first {THEIR_QUERIES}; ratio = theirs / ours on the same points."
