@@ -14,6 +14,7 @@ boundary chain; we store the chain as the CCW interval ``[start, end]`` of arc p
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import TYPE_CHECKING, Any, Literal
@@ -369,8 +370,11 @@ class Environment:
     @cached_property
     def cuts(self) -> tuple[Cut, ...]:
         """Every cut C+(v), C-(v) of every reflex vertex, in (vertex, kind) order."""
-        out: list[Cut] = []
-        chains: list[tuple[float, float]] = []
+        # the rays first (RayShooter), then every cut's chain, trimmed chain, closure and
+        # ring in one compiled pass (_cut_chains_kernel, the same operations as
+        # chain_core, chain_closure and make_pocket, which stay for a cut it cannot
+        # decide exactly): per-cut Python was most of the cuts' time (issue 15)
+        rays: list[tuple[int, CutKind, FloatArray, FloatArray, float]] = []
         for k in self.reflex_vertices:
             v = self.vertices[k]
             u = self.vertices[k - 1]
@@ -380,26 +384,52 @@ class Environment:
                 hit = self.ray_exit(v, direction, 1 if kind == "forward" else -1)
                 if hit is None:  # a reflex vertex always has interior ahead of both edges
                     raise RuntimeError(f"cut ray of reflex vertex {k} ({kind}) leaves P at once")
-                point, where = hit
+                rays.append((k, kind, v, hit[0], hit[1]))  # type: ignore[arg-type]
+        if not rays:
+            self._cut_chains = ()
+            return ()
+        core, closure, ring_start, rings, ok = _cut_chains_kernel(
+            self.cumulative,
+            self.vertices,
+            self.edge_lengths,
+            self.perimeter,
+            self.eps,
+            np.array([r[0] for r in rays], dtype=np.int64),
+            np.array([r[1] == "forward" for r in rays]),
+            np.array([r[3] for r in rays]),
+            np.array([r[4] for r in rays]),
+        )
+        out: list[Cut] = []
+        chains: list[tuple[float, float]] = []
+        for i, (k, kind, v, point, where) in enumerate(rays):
+            if ok[i]:
+                chains.append((float(closure[i, 0]), float(closure[i, 1])))
+                pocket = Pocket(
+                    start=float(core[i, 0]),
+                    end=float(core[i, 1]),
+                    chord=np.vstack([v, point]),
+                    ring=rings[ring_start[i] : ring_start[i + 1]].copy(),
+                )
+            else:
                 s_v = float(self.cumulative[k])
                 s_h = self.arc_position(where)
                 # forward: pocket holds u, chain from h CCW to v; backward: holds w,
                 # chain from v CCW to h
                 chain = (s_h, s_v) if kind == "forward" else (s_v, s_h)
-                core = self.chain_core(*chain, [v, point])
+                trimmed = self.chain_core(*chain, [v, point])
                 side = 1 if kind == "forward" else -1
-                chains.append(self.chain_closure(*core, [v, point], side))
-                pocket = self.make_pocket(*core, [v, point])
-                out.append(
-                    Cut(
-                        index=len(out),
-                        vertex=k,
-                        kind=kind,  # type: ignore[arg-type]
-                        segment=np.vstack([v, point]),
-                        hit=where,
-                        pocket=pocket,
-                    )
+                chains.append(self.chain_closure(*trimmed, [v, point], side))
+                pocket = self.make_pocket(*trimmed, [v, point])
+            out.append(
+                Cut(
+                    index=len(out),
+                    vertex=k,
+                    kind=kind,
+                    segment=np.vstack([v, point]),
+                    hit=where,
+                    pocket=pocket,
                 )
+            )
         # the pockets' chain closures, for pocket inclusion in essential_cuts
         self._cut_chains = tuple(chains)
         return tuple(out)
@@ -578,7 +608,47 @@ def _dominated_kernel(outer_start, outer_end, inner_start, inner_end, perimeter,
 
 @njit
 def _chain_inner_kernel(cumulative, start, length, eps, perimeter):  # type: ignore[no-untyped-def]
-    """(inner, ok): Environment._chain_inner's vertices in CCW order, ok False on a tie."""
+    """(inner, ok): Environment._chain_inner's vertices in CCW order, ok False on a tie.
+
+    For 0 <= start < perimeter the offsets ``(cumulative - start) % perimeter`` are
+    ``d = cumulative - start`` from the first vertex at or after start on and ``d +
+    perimeter`` before it (numpy's %: fmod, then + perimeter for a negative d), a
+    non-decreasing rotation: a binary search finds where it starts and the chain's
+    vertices are one run of it, so the cost is the chain's length, not n. Otherwise
+    every offset is computed.
+    """
+    n = cumulative.shape[0] - 1
+    if not (0.0 <= start < perimeter):
+        return _chain_inner_scan(cumulative, start, length, eps, perimeter)
+    lo = 0
+    hi = n
+    while lo < hi:  # first vertex with cumulative >= start
+        mid = (lo + hi) // 2
+        if cumulative[mid] >= start:
+            hi = mid
+        else:
+            lo = mid + 1
+    out = np.empty(n, np.intp)
+    m = 0
+    last = -np.inf
+    for j in range(n):
+        k = (lo + j) % n
+        d = cumulative[k] - start
+        off = d if d >= 0.0 else d + perimeter
+        if not off < length - eps:
+            break
+        if off > eps:
+            if m > 0 and not off > last:
+                return out[:m], False
+            out[m] = k
+            m += 1
+            last = off
+    return out[:m], True
+
+
+@njit
+def _chain_inner_scan(cumulative, start, length, eps, perimeter):  # type: ignore[no-untyped-def]
+    """:func:`_chain_inner_kernel` by computing every offset (any start)."""
     n = cumulative.shape[0] - 1
     offsets = np.empty(n)
     idx = np.empty(n, np.intp)
@@ -632,3 +702,144 @@ def _on_line_runs(vertices, inner, x0, y0, d0, d1, tol):  # type: ignore[no-unty
             break
         hi -= 1
     return lo, hi
+
+
+@njit
+def _walk_kernel(cumulative, vertices, perimeter, eps, s, step, side, c0x, c0y, d0, d1, tol):  # type: ignore[no-untyped-def]
+    """Environment.chain_closure's ``walk`` (ok False when a dot product's sign is
+    within rounding of 0: the numpy form decides then)."""
+    n = vertices.shape[0]
+    k, gap = _nearest_vertex_kernel(cumulative, s, perimeter)
+    if gap > eps:
+        return s, True
+    for _ in range(n):
+        nk = (k + step) % n
+        rx = vertices[nk, 0] - c0x
+        ry = vertices[nk, 1] - c0y
+        if not abs(d0 * ry - d1 * rx) <= tol:
+            break
+        ux = vertices[nk, 0] - vertices[k, 0]
+        uy = vertices[nk, 1] - vertices[k, 1]
+        a = ux * d0
+        b = uy * d1
+        dot = a + b
+        if abs(dot) <= 1e-12 * (abs(a) + abs(b)):
+            return s, False  # numpy's dot (BLAS, maybe fused) decides the sign
+        if step * side * dot <= 0.0:
+            break
+        k = nk
+    return cumulative[k], True
+
+
+@njit
+def _point_at_kernel(cumulative, vertices, edge_lengths, perimeter, s):  # type: ignore[no-untyped-def]
+    """Environment.point_at: (x, y) of arc position s (searchsorted right, minus 1)."""
+    n = vertices.shape[0]
+    s = s % perimeter
+    lo = 0
+    hi = cumulative.shape[0]
+    while lo < hi:  # first index with cumulative > s
+        mid = (lo + hi) // 2
+        if cumulative[mid] > s:
+            hi = mid
+        else:
+            lo = mid + 1
+    k = min(max(lo - 1, 0), n - 1)
+    frac = (s - cumulative[k]) / edge_lengths[k]
+    nxt = (k + 1) % n
+    x = vertices[k, 0] + frac * (vertices[nxt, 0] - vertices[k, 0])
+    y = vertices[k, 1] + frac * (vertices[nxt, 1] - vertices[k, 1])
+    return x, y
+
+
+@njit
+def _cut_chains_kernel(
+    cumulative, vertices, edge_lengths, perimeter, eps, ks, forward, hits, wheres
+):  # type: ignore[no-untyped-def]
+    """Per cut: the trimmed chain (chain_core), its closure (chain_closure) and the
+    pocket's ring (make_pocket), with those methods' operations (Environment.cuts).
+
+    Returns (core (c, 2), closure (c, 2), ring offsets (c + 1,), rings (R, 2), ok (c,));
+    a cut with ok False (a tie in the chain's order or a dot product's sign within
+    rounding of 0) is left to the methods.
+    """
+    c = ks.shape[0]
+    n = vertices.shape[0]
+    core = np.empty((c, 2))
+    closure = np.empty((c, 2))
+    ok = np.ones(c, np.bool_)
+    sizes = np.zeros(c + 1, np.int64)
+    inners = []
+    for i in range(c):
+        k = ks[i]
+        vx = vertices[k, 0]
+        vy = vertices[k, 1]
+        d0 = hits[i, 0] - vx
+        d1 = hits[i, 1] - vy
+        norm = math.hypot(d0, d1)  # C's hypot, as np.hypot
+        where = wheres[i]
+        k2 = math.floor(where) % n
+        frac = where - math.floor(where)
+        s_h = cumulative[k2] + frac * edge_lengths[k2]
+        s_v = cumulative[k]
+        start, end = (s_h, s_v) if forward[i] else (s_v, s_h)
+        # chain_core
+        length = (end - start) % perimeter
+        inner, fine = _chain_inner_kernel(cumulative, start, length, eps, perimeter)
+        if not fine:
+            ok[i] = False
+            inners.append(inner)
+            continue
+        if norm <= eps or inner.shape[0] == 0:
+            c_s = start % perimeter
+            c_e = end % perimeter
+        else:
+            lo, hi = _on_line_runs(vertices, inner, vx, vy, d0, d1, eps * norm)
+            new_start = cumulative[inner[lo - 1]] if lo > 0 else start
+            new_end = cumulative[inner[hi]] if hi < inner.shape[0] else end
+            c_s = new_start % perimeter
+            c_e = new_end % perimeter
+        core[i, 0] = c_s % perimeter  # make_pocket's start % perimeter
+        core[i, 1] = c_e % perimeter
+        # chain_closure
+        if norm <= eps:
+            closure[i, 0] = c_s
+            closure[i, 1] = c_e
+        else:
+            side = 1 if forward[i] else -1
+            w0, f0 = _walk_kernel(
+                cumulative, vertices, perimeter, eps, c_s, -1, side, vx, vy, d0, d1, eps * norm
+            )
+            w1, f1 = _walk_kernel(
+                cumulative, vertices, perimeter, eps, c_e, 1, side, vx, vy, d0, d1, eps * norm
+            )
+            closure[i, 0] = w0
+            closure[i, 1] = w1
+            if not (f0 and f1):
+                ok[i] = False
+        # make_pocket's ring: chain_ring(c_s, c_e)
+        ring_inner, fine = _chain_inner_kernel(
+            cumulative, c_s, (c_e - c_s) % perimeter, eps, perimeter
+        )
+        if not fine:
+            ok[i] = False
+        inners.append(ring_inner)
+        sizes[i + 1] = ring_inner.shape[0] + 2
+    offsets = np.cumsum(sizes)
+    rings = np.empty((offsets[c], 2))
+    for i in range(c):
+        if not ok[i]:
+            continue
+        o = offsets[i]
+        x, y = _point_at_kernel(cumulative, vertices, edge_lengths, perimeter, core[i, 0])
+        rings[o, 0] = x
+        rings[o, 1] = y
+        ring_inner = inners[i]
+        for j in range(ring_inner.shape[0]):
+            rings[o + 1 + j, 0] = vertices[ring_inner[j], 0]
+            rings[o + 1 + j, 1] = vertices[ring_inner[j], 1]
+        x, y = _point_at_kernel(cumulative, vertices, edge_lengths, perimeter, core[i, 1])
+        last = o + 1 + ring_inner.shape[0]
+        rings[last, 0] = x
+        rings[last, 1] = y
+    return core, closure, offsets, rings, ok
