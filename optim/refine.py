@@ -54,7 +54,8 @@ import itertools
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
+from enum import StrEnum
 from typing import Any
 
 import casadi as ca
@@ -69,7 +70,7 @@ from proute.pipeline import Plan, Stage
 from proute.route import Route
 from proute.speeds import SpeedReport, compute_speeds
 
-__all__ = ["RefineOptions", "refine"]
+__all__ = ["RefineOptions", "StopReason", "refine"]
 
 FloatArray = NDArray[np.float64]
 
@@ -101,6 +102,18 @@ class RefineOptions:
         Final polish: tree edges shorter than this are collapsed to a point where the
         vertices' roles allow it (see :func:`_collapse_short_edges`); kept only if the
         exact v' decreases.
+    active_fraction
+        Active set (issue 15): only finite pairs with v'_ij >= this fraction of the
+        largest finite v'_ij enter the epigraph of the inner problem; a pair once active
+        stays active. Acceptance still uses the exact v' of every pair, so this changes
+        the model's size, never the guarantee. 0 puts every pair in (the former model).
+        Measured on office-17-0 (124 vertices, 1770 pairs): with every pair one ipopt
+        solve took 10-26 s and the first hit ``max_iter``.
+    accept_inexact
+        An ipopt run stopped by ``max_iter`` or ``max_wall_time`` still proposes its
+        last (finite) iterate to the exact checks, which accept it only if it is valid
+        and lowers v' (the record says ``inexact``). Measured on office-17-0: the
+        first two solves stopped at 300 iterations and were thrown away before.
     ipopt
         Extra ipopt options (e.g. ``{"max_iter": 1}``), merged over the defaults.
     """
@@ -115,19 +128,50 @@ class RefineOptions:
     unbounded_weight: float = 1.0
     restart: bool = True
     collapse_length: float = 1e-4
+    active_fraction: float = 0.5
+    accept_inexact: bool = True
     ipopt: Mapping[str, Any] | None = None
 
 
 #: ipopt settings: quiet (issue 4), bounded work per inner solve. Measured on shared
 #: polygons of 20-40 vertices: the adaptive barrier update and eps_s = 1e-4 (scaled) cut
-#: the inner iterations from 100-300 (many hitting max_iter) to about 20-60.
+#: the inner iterations from 100-300 (many hitting max_iter) to about 20-60. max_iter 60
+#: (was 300; issue 15): on office-17-0 (124 vertices) a first solve ran 300 iterations
+#: (~15 s) where the iterate after 60, checked exactly (``accept_inexact``), already
+#: took v' from 10.8 to 3.5; with 60 the 40 s run reached 2.17 instead of 3.52.
 IPOPT_DEFAULTS: dict[str, Any] = {
     "print_level": 0,
     "sb": "yes",
-    "max_iter": 300,
+    "max_iter": 60,
     "tol": 1e-9,
     "mu_strategy": "adaptive",
 }
+
+
+class StopReason(StrEnum):
+    """Why the refiner stopped (the report's ``stop_reason``; issue 14 item 4).
+
+    A ``str`` enum, so the plan document keeps the same strings.
+    """
+
+    ITERATION_LIMIT = "iteration limit"
+    TIME_LIMIT = "time limit"
+    TRUST_RADIUS = "trust radius below minimum"
+    SMALL_GAIN = "small relative gain"
+    NO_PAIRS = "nothing to refine (no pair with 0 < v'_ij)"
+    NOT_MOVABLE = "nothing to refine (no movable vertex)"
+    ZERO = "v' is 0"
+
+    @property
+    def converged(self) -> bool:
+        """Whether the trust region converged (not stopped by a budget)."""
+        return self in (
+            StopReason.TRUST_RADIUS,
+            StopReason.SMALL_GAIN,
+            StopReason.NO_PAIRS,
+            StopReason.NOT_MOVABLE,
+            StopReason.ZERO,
+        )
 
 
 # ----------------------------------------------------------------------------- scoring
@@ -145,7 +189,10 @@ class _Score:
 
 
 def _score(env: Environment, route: Route, v_i: float, unserved: tuple[int, ...]) -> _Score:
-    speeds = compute_speeds(env, route, intruder_speed=v_i, unserved=unserved)
+    return _score_of(compute_speeds(env, route, intruder_speed=v_i, unserved=unserved))
+
+
+def _score_of(speeds: SpeedReport) -> _Score:
     finite = [p.speed for p in speeds.pairs if math.isfinite(p.speed)]
     n_inf = sum(1 for p in speeds.pairs if math.isinf(p.speed))
     return _Score(speeds, n_inf, max(finite, default=0.0))
@@ -303,17 +350,179 @@ def _positions_from_z(
 
 # ----------------------------------------------------------------------- inner problem
 @dataclass(frozen=True)
-class _Inner:
-    """One built inner problem (re-used while only the trust radius changes)."""
+class _Model:
+    """One built nlpsol of step 3, re-used across outer iterations (issue 15).
+
+    Everything that changes between outer iterations of one topology enters as a
+    parameter ``p = [X, z_ref, coef, N, C]``: X the scaled positions of all vertices (the
+    fixed ones are read from it), z_ref the proximal centre, coef the epigraph
+    coefficients v_I scale / (D_ij v_ref), and the half-plane rows ``N_r . x(slot_r) + C_r
+    <= -margin_r``, padded to a power-of-two number of slots per movable vertex (a padded
+    slot is ``0 . x - 1 <= 0``). So a model is rebuilt only when the layout (which vertices
+    move), the active pairs, the unbounded pairs or the row bucket change, and not for a
+    new route, trust radius or D_ij.
+    """
 
     solver: ca.Function
+    slot_vertex: tuple[int, ...]
+    n_pair: int
+    wall_time: float
+
+
+@dataclass(frozen=True)
+class _Inner:
+    """The current inner problem: a model plus its parameter values at X_k."""
+
+    model: _Model
     layout: _Layout
     z_k: FloatArray
     affine: list[tuple[list[int], FloatArray, float]]
+    params: FloatArray
+    slot_of_row: NDArray[np.int64]
     n_pair: int
     tau0: float
     n_pinned: int
 
+
+def _build_model(
+    layout: _Layout,
+    n_vertices: int,
+    edges: list[list[int]],
+    slot_vertex: tuple[int, ...],
+    pair_paths: list[list[int]],
+    unbounded_paths: list[list[int]],
+    options: RefineOptions,
+    wall_time: float,
+) -> _Model:
+    """The parametric SX nlpsol of step 3 (SPEC.md section 9); see :class:`_Model`."""
+    z = ca.SX.sym("z", layout.n_var)
+    tau = ca.SX.sym("tau")
+    x_all = ca.SX.sym("X", 2 * n_vertices)
+    z_ref = ca.SX.sym("z_ref", layout.n_var)
+    coef = ca.SX.sym("coef", len(pair_paths))
+    m = len(slot_vertex)
+    normals = ca.SX.sym("N", 2 * m)
+    consts = ca.SX.sym("C", m)
+    pos: list[Any] = []
+    for i, kind in enumerate(layout.kind):
+        o = layout.offset[i]
+        if kind == "free":
+            pos.append(z[o : o + 2])
+        elif kind == "slide":
+            pos.append(ca.DM(layout.base[i]) + z[o] * ca.DM(layout.direction[i]))
+        else:
+            pos.append(x_all[2 * i : 2 * i + 2])
+    eps2 = options.smoothing**2
+    edge_len = []
+    for a, b in edges:
+        d = pos[b] - pos[a]
+        edge_len.append(ca.sqrt(ca.dot(d, d) + eps2))
+    g: list[Any] = []
+    for r, vertex in enumerate(slot_vertex):
+        g.append(ca.dot(normals[2 * r : 2 * r + 2], pos[vertex]) + consts[r])
+    for q, path in enumerate(pair_paths):
+        g.append(coef[q] * ca.sum1(ca.vertcat(*[edge_len[e] for e in path])) - tau)
+    f = tau + options.proximal * ca.sumsqr(z - z_ref)
+    if unbounded_paths:
+        lengths = [ca.sum1(ca.vertcat(*[edge_len[e] for e in path])) for path in unbounded_paths]
+        f = f + options.unbounded_weight * ca.sum1(ca.vertcat(*lengths)) / len(lengths)
+    ipopt = {**IPOPT_DEFAULTS, "max_wall_time": wall_time, **dict(options.ipopt or {})}
+    opts = {"print_time": 0, **{f"ipopt.{k}": v for k, v in ipopt.items()}}
+    nlp = {
+        "x": ca.vertcat(z, tau),
+        "p": ca.vertcat(x_all, z_ref, coef, normals, consts),
+        "f": f,
+        "g": ca.vertcat(*g) if g else ca.SX(0, 1),
+    }
+    solver = ca.nlpsol("refine_inner", "ipopt", nlp, opts)
+    return _Model(solver, slot_vertex, len(pair_paths), wall_time)
+
+
+def _row_slots(
+    layout: _Layout, rows: list[tuple[int, FloatArray, float]], kept: list[int]
+) -> tuple[tuple[int, ...], NDArray[np.int64]]:
+    """Slot layout of the kept rows: per movable vertex, a power-of-two number of slots.
+
+    Each vertex's bucket is the next power of two >= its row count (at least 2), so
+    that small changes of the corridors keep the same model.
+    """
+    movable = [i for i, kind in enumerate(layout.kind) if kind != "fixed"]
+    count = dict.fromkeys(movable, 0)
+    for r in kept:
+        count[rows[r][0]] += 1
+    first: dict[int, int] = {}
+    slot_vertex: list[int] = []
+    for vertex in movable:
+        per = 2
+        while per < count[vertex]:
+            per *= 2
+        first[vertex] = len(slot_vertex)
+        slot_vertex.extend([vertex] * per)
+    used = dict.fromkeys(movable, 0)
+    slot_of_row = np.empty(len(kept), dtype=np.int64)
+    for q, r in enumerate(kept):
+        vertex = rows[r][0]
+        slot_of_row[q] = first[vertex] + used[vertex]
+        used[vertex] += 1
+    return tuple(slot_vertex), slot_of_row
+
+
+def _binding(
+    affine: list[tuple[list[int], FloatArray, float]],
+    kept: list[int],
+    lo: FloatArray,
+    hi: FloatArray,
+    margin: float,
+) -> tuple[list[tuple[list[int], FloatArray, float]], list[int]]:
+    """The rows that can bind inside the trust box (the others hold on all of it).
+
+    A corridor has one half-plane per polygon edge meeting its box, most of them far
+    from the edge: measured on office-17-0 (124 vertices), up to 256 rows per vertex,
+    12288 in all, which made each ipopt iteration slow. A row whose maximum over the
+    vertex's trust box is below ``-2 margin`` is left out; it stays redundant while the
+    same model is re-solved with a smaller trust radius (the box only shrinks).
+    """
+    out_affine = []
+    out_kept = []
+    for (ids, coef, const), r in zip(affine, kept, strict=True):
+        top = float(np.sum(np.maximum(coef * lo[ids], coef * hi[ids]))) + const
+        if top > -2.0 * margin:
+            out_affine.append((ids, coef, const))
+            out_kept.append(r)
+    return out_affine, out_kept
+
+
+def _parameters(
+    route: Route,
+    frame: _Frame,
+    z_k: FloatArray,
+    coefs: list[float],
+    rows: list[tuple[int, FloatArray, float]],
+    kept: list[int],
+    slot_of_row: NDArray[np.int64],
+    n_slots: int,
+) -> FloatArray:
+    """The parameter vector ``[X, z_ref, coef, N, C]`` of a :class:`_Model`."""
+    normals = np.zeros((n_slots, 2))
+    consts = np.full(n_slots, -1.0)  # a padded slot: 0 . x - 1 <= 0 always holds
+    for q, r in enumerate(kept):
+        _, n, c = rows[r]
+        normals[slot_of_row[q]] = n
+        consts[slot_of_row[q]] = -c
+    return np.concatenate(
+        [
+            frame.to_scaled(route.vertices).ravel(),
+            z_k,
+            np.asarray(coefs, float),
+            normals.ravel(),
+            consts,
+        ]
+    )
+
+
+#: ipopt stops whose last iterate is still worth the exact checks (a budget ran out; the
+#: iterate is finite, usually feasible and better than X_k).
+_INEXACT = frozenset({"Maximum_Iterations_Exceeded", "Maximum_WallTime_Exceeded"})
 
 #: Rows whose coefficients are all below this (scaled units) are constant in z.
 _CONSTANT_ROW = 1e-12
@@ -358,8 +567,16 @@ def _room(
     for r, (ids, _, _) in enumerate(affine):
         by_ids.setdefault(tuple(ids), []).append(r)
     out = {}
+    centre = 0.5 * (lo + hi)
     for ids, rows in by_ids.items():
         cols = list(ids)
+        # fast path (most vertices): the box centre already has slack >= cap on every
+        # row, so the LP's optimum is the cap (measured: 144 HiGHS calls were 2.6 s of
+        # one office-floor refinement)
+        slack = min(-(float(affine[r][1] @ centre[cols]) + affine[r][2]) for r in rows)
+        if slack >= cap:
+            out[ids] = (rows, cap)
+            continue
         a_ub = np.array([np.append(affine[r][1], 1.0) for r in rows])
         b_ub = np.array([-affine[r][2] for r in rows])
         bounds = [(lo[c], hi[c]) for c in cols] + [(None, cap)]
@@ -403,60 +620,6 @@ def _pinned(
         for ids, (_, room) in _room(affine, lo, hi, margin).items()
         if room < 1e-3 * margin
     }
-
-
-def _build_inner(
-    layout: _Layout,
-    z_k: FloatArray,
-    route: Route,
-    frame: _Frame,
-    rows: list[tuple[int, FloatArray, float]],
-    pair_paths: list[tuple[list[int], float]],
-    unbounded_paths: list[list[int]],
-    options: RefineOptions,
-) -> tuple[ca.Function, list[tuple[list[int], FloatArray, float]], float]:
-    """The SX nlpsol of step 3 (SPEC.md section 9) for the current route."""
-    z = ca.SX.sym("z", layout.n_var)
-    tau = ca.SX.sym("tau")
-    scaled = frame.to_scaled(route.vertices)
-    pos: list[Any] = []
-    for i, kind in enumerate(layout.kind):
-        o = layout.offset[i]
-        if kind == "free":
-            pos.append(z[o : o + 2])
-        elif kind == "slide":
-            pos.append(ca.DM(layout.base[i]) + z[o] * ca.DM(layout.direction[i]))
-        else:
-            pos.append(ca.DM(scaled[i]))
-    eps2 = options.smoothing**2
-    edge_len = []
-    for a, b in route.edges.tolist():
-        d = pos[b] - pos[a]
-        edge_len.append(ca.sqrt(ca.dot(d, d) + eps2))
-    affine, _ = _affine_rows(layout, rows)
-    g: list[Any] = []
-    for ids, a, const in affine:
-        g.append(ca.dot(ca.DM(a), z[ids]) + const)
-    for edges, coef in pair_paths:
-        g.append(coef * ca.sum1(ca.vertcat(*[edge_len[e] for e in edges])) - tau)
-    z_ref = ca.DM(z_k)
-    f = tau + options.proximal * ca.sumsqr(z - z_ref)
-    if unbounded_paths:
-        lengths = [ca.sum1(ca.vertcat(*[edge_len[e] for e in edges])) for edges in unbounded_paths]
-        f = f + options.unbounded_weight * ca.sum1(ca.vertcat(*lengths)) / len(lengths)
-    ipopt = {**IPOPT_DEFAULTS, **dict(options.ipopt or {})}
-    opts = {"print_time": 0, **{f"ipopt.{k}": v for k, v in ipopt.items()}}
-    nlp = {"x": ca.vertcat(z, tau), "f": f, "g": ca.vertcat(*g) if g else ca.SX(0, 1)}
-    solver = ca.nlpsol("refine_inner", "ipopt", nlp, opts)
-    tau0 = 0.0
-    zk_scaled = scaled
-    for edges, coef in pair_paths:
-        length = 0.0
-        for e in edges:
-            a, b = route.edges[e]
-            length += math.sqrt(float(np.sum((zk_scaled[b] - zk_scaled[a]) ** 2)) + eps2)
-        tau0 = max(tau0, coef * length)
-    return solver, affine, tau0
 
 
 # ----------------------------------------------------------------------- constraints
@@ -509,25 +672,47 @@ def _star_rows(
 
 
 def _pair_data(
-    route: Route, speeds: SpeedReport, frame: _Frame, v_i: float, v_ref: float
-) -> tuple[list[tuple[list[int], float]], list[list[int]]]:
-    """Epigraph rows (path edges, coefficient) for finite pairs; paths of unbounded ones."""
+    route: Route,
+    speeds: SpeedReport,
+    frame: _Frame,
+    v_i: float,
+    v_ref: float,
+    active: set[tuple[int, int]],
+) -> tuple[list[tuple[tuple[int, int], list[int], float]], list[tuple[tuple[int, int], list[int]]]]:
+    """Epigraph rows (pair, path edges, coefficient) of the active finite pairs; unbounded ones.
+
+    Only the pairs in ``active`` enter the epigraph (issue 15: the pairs near the
+    maximum; acceptance still uses the exact v' of every pair). Every unbounded pair
+    enters the objective.
+    """
     edge_id = {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(route.edges.tolist())}
     reps = route.representatives
-    finite: list[tuple[list[int], float]] = []
-    unbounded: list[list[int]] = []
+    finite: list[tuple[tuple[int, int], list[int], float]] = []
+    unbounded: list[tuple[tuple[int, int], list[int]]] = []
     for row in speeds.pairs:
         if row.distance is None or row.speed == 0.0:
+            continue
+        key = (row.i, row.j)
+        if math.isfinite(row.speed) and key not in active:
             continue
         path = route.index.path(reps[row.i].vertex, reps[row.j].vertex)
         edges = [edge_id[(min(a, b), max(a, b))] for a, b in itertools.pairwise(path)]
         if not edges:
             continue
         if math.isinf(row.speed):
-            unbounded.append(edges)
+            unbounded.append((key, edges))
         else:
-            finite.append((edges, v_i * frame.scale / (row.distance * v_ref)))
+            finite.append((key, edges, v_i * frame.scale / (row.distance * v_ref)))
     return finite, unbounded
+
+
+def _near_max(speeds: SpeedReport, finite_max: float, fraction: float) -> set[tuple[int, int]]:
+    """Finite pairs with v'_ij >= fraction * (largest finite v'_ij) (the active set)."""
+    return {
+        (row.i, row.j)
+        for row in speeds.pairs
+        if math.isfinite(row.speed) and row.speed > 0.0 and row.speed >= fraction * finite_max
+    }
 
 
 # ------------------------------------------------------------------------ verification
@@ -632,7 +817,8 @@ def refine(
     t_solver = 0.0
 
     t0 = time.perf_counter()
-    current = _score(env, route, v_i, unserved)
+    # the plan's speeds are those of its route (Plan's invariant): not recomputed
+    current = _score_of(plan.speeds)
     score_in = current
     slide_cut, base_fixed, star = _base_roles(env, route, slide_representatives)
     watch = _unseen_watch(env, route, unserved)
@@ -641,14 +827,17 @@ def refine(
 
     history: list[float] = []
     solves: list[dict[str, Any]] = []
+    models: dict[Any, _Model] = {}
+    builds = 0
+    active: set[tuple[int, int]] = set()
     accepted = 0
-    stop = "iteration limit"
+    stop = StopReason.ITERATION_LIMIT
     movable = any(i not in base_fixed for i in range(route.n_vertices))
     if not current.speeds.pairs or (current.finite_max == 0.0 and current.n_unbounded == 0):
-        stop = "nothing to refine (no pair with 0 < v'_ij)"
+        stop = StopReason.NO_PAIRS
         max_iterations = 0
     elif not movable or len(route.edges) == 0:
-        stop = "nothing to refine (no movable vertex)"
+        stop = StopReason.NOT_MOVABLE
         max_iterations = 0
 
     # Phase 1 (options.restart) restarts the trust region from phase 0's result; both
@@ -661,16 +850,16 @@ def refine(
         inner: _Inner | None = None
         phase_start = current
         phase_accepted = 0
-        phase_stop = "iteration limit"
+        phase_stop = StopReason.ITERATION_LIMIT
         budget = max_iterations if phase == 0 else max(max_iterations - iteration, 0)
         if phase > 0 and budget == 0:
-            phase_stop = "iteration limit"
+            phase_stop = StopReason.ITERATION_LIMIT
         for _ in range(budget):
             if time.perf_counter() - t_start > time_limit_s:
-                phase_stop = "time limit"
+                phase_stop = StopReason.TIME_LIMIT
                 break
             if delta < opts.min_radius:
-                phase_stop = "trust radius below minimum"
+                phase_stop = StopReason.TRUST_RADIUS
                 break
             history.append(delta * frame.scale)
             if inner is None:
@@ -690,19 +879,65 @@ def refine(
                 if pinned:
                     layout = _layout(env, route, frame, slide_cut, fixed | pinned)
                 v_ref = current.finite_max if current.finite_max > 0 else 1.0
-                pair_paths, unbounded_paths = _pair_data(route, current.speeds, frame, v_i, v_ref)
+                active |= _near_max(current.speeds, current.finite_max, opts.active_fraction)
+                pair_rows, unbounded_rows = _pair_data(
+                    route, current.speeds, frame, v_i, v_ref, active
+                )
                 z_k = _initial_z(layout, route, frame)
+                affine, kept = _affine_rows(layout, rows)
+                lo_k, hi_k = _trust_bounds(layout, z_k, delta)
+                affine, kept = _binding(affine, kept, lo_k, hi_k, opts.margin)
+                slot_vertex, slot_of_row = _row_slots(layout, rows, kept)
                 t_geometry += time.perf_counter() - t0
                 t0 = time.perf_counter()
                 # bound each inner solve by the time left (the loop checks the limit only
-                # between outer iterations; a long ipopt solve overshot it 2.7x at 100 vertices)
+                # between outer iterations; a long ipopt solve overshot it 2.7x at 100
+                # vertices): a model whose ipopt wall-time cap exceeds what is left by
+                # far is rebuilt with a smaller cap
                 left = max(time_limit_s - (time.perf_counter() - t_start), 0.5)
-                solve_opts = replace(opts, ipopt={"max_wall_time": left, **dict(opts.ipopt or {})})
-                solver, affine, tau0 = _build_inner(
-                    layout, z_k, route, frame, rows, pair_paths, unbounded_paths, solve_opts
+                key = (
+                    layout.kind,
+                    slot_vertex,
+                    tuple(k for k, _, _ in pair_rows),
+                    tuple(k for k, _ in unbounded_rows),
                 )
+                model = models.get(key)
+                if model is None or model.wall_time > 1.5 * left + 1.0:
+                    model = _build_model(
+                        layout,
+                        route.n_vertices,
+                        route.edges.tolist(),
+                        slot_vertex,
+                        [e for _, e, _ in pair_rows],
+                        [e for _, e in unbounded_rows],
+                        opts,
+                        left,
+                    )
+                    models[key] = model
+                    builds += 1
+                params = _parameters(
+                    route,
+                    frame,
+                    z_k,
+                    [c for _, _, c in pair_rows],
+                    rows,
+                    kept,
+                    slot_of_row,
+                    len(slot_vertex),
+                )
+                tau0 = _tau0(route, frame, pair_rows, opts.smoothing)
                 t_solver += time.perf_counter() - t0
-                inner = _Inner(solver, layout, z_k, affine, len(pair_paths), tau0, len(pinned))
+                inner = _Inner(
+                    model,
+                    layout,
+                    z_k,
+                    affine,
+                    params,
+                    slot_of_row,
+                    len(pair_rows),
+                    tau0,
+                    len(pinned),
+                )
             t0 = time.perf_counter()
             lo, hi = _trust_bounds(inner.layout, inner.z_k, delta)
             margins = _margins(inner.affine, lo, hi, opts.margin)
@@ -719,7 +954,10 @@ def refine(
             }
             iteration += 1
             solves.append(record)
-            if not success or z_new is None:
+            inexact = not success and z_new is not None and status in _INEXACT
+            if inexact and opts.accept_inexact:
+                record["inexact"] = True
+            elif not success or z_new is None:
                 record["reason"] = "ipopt failed"
                 delta *= 0.5
                 continue
@@ -747,8 +985,11 @@ def refine(
             predicted = max(1.0 - tau_new / inner.tau0, 0.0) if inner.tau0 > 0 else 0.0
             route, current = candidate, new_score
             inner = None
+            if current.n_unbounded == 0 and current.finite_max == 0.0:
+                phase_stop = StopReason.ZERO
+                break
             if current.n_unbounded == 0 and score_in.n_unbounded == 0 and gain < opts.rel_tol:
-                phase_stop = "small relative gain"
+                phase_stop = StopReason.SMALL_GAIN
                 break
             if step >= 0.9 * delta and gain >= 0.75 * predicted:
                 delta = min(2.0 * delta, opts.max_radius)
@@ -762,7 +1003,7 @@ def refine(
                 "stop_reason": phase_stop,
             }
         )
-        if max_iterations == 0 or phase_stop == "time limit":
+        if max_iterations == 0 or phase_stop in (StopReason.TIME_LIMIT, StopReason.ZERO):
             break
 
     collapse: dict[str, Any] = {"tried": False, "accepted": False}
@@ -794,7 +1035,11 @@ def refine(
         "trust_radius_history": history,
         "inner_solves": solves,
         "stop_reason": stop,
+        "converged": stop.converged,
         "phases": phase_reports,
+        "model_builds": builds,
+        "active_pairs": len(active),
+        "pairs": len(final.speeds.pairs),
         "collapse": collapse,
         "seconds": {"geometry": t_geometry, "solver": t_solver, "total": seconds},
         "unbounded": _unbounded_report(score_in, final, unserved),
@@ -879,6 +1124,19 @@ def _relative_gain(old: _Score, new: _Score) -> float:
     return (old.finite_max - new.finite_max) / old.finite_max
 
 
+def _tau0(
+    route: Route,
+    frame: _Frame,
+    pair_rows: list[tuple[tuple[int, int], list[int], float]],
+    smoothing: float,
+) -> float:
+    """The epigraph variable's start: the largest modelled v'_ij / v_ref at X_k."""
+    scaled = frame.to_scaled(route.vertices)
+    d = scaled[route.edges[:, 1]] - scaled[route.edges[:, 0]] if len(route.edges) else scaled[:0]
+    lengths = np.sqrt(np.sum(d * d, axis=1) + smoothing**2)
+    return max((coef * float(lengths[edges].sum()) for _, edges, coef in pair_rows), default=0.0)
+
+
 def _solve(
     inner: _Inner, lo: FloatArray, hi: FloatArray, margins: FloatArray
 ) -> tuple[str, bool, int, FloatArray | None, float]:
@@ -886,11 +1144,14 @@ def _solve(
     x0 = np.concatenate([inner.z_k, [inner.tau0]])
     lbx = np.concatenate([lo, [0.0]])
     ubx = np.concatenate([hi, [np.inf]])
-    ubg = np.concatenate([-margins, np.zeros(inner.n_pair)])
+    slots = np.zeros(len(inner.model.slot_vertex))
+    slots[inner.slot_of_row] = -margins
+    ubg = np.concatenate([slots, np.zeros(inner.n_pair)])
     lbg = np.full(len(ubg), -np.inf)
+    solver = inner.model.solver
     try:
-        sol = inner.solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-        stats = inner.solver.stats()
+        sol = solver(x0=x0, p=inner.params, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        stats = solver.stats()
     except RuntimeError as exc:  # casadi raises RuntimeError for evaluation errors
         return f"exception: {exc}".splitlines()[0][:200], False, 0, None, math.inf
     x = np.asarray(sol["x"], dtype=float).ravel()

@@ -162,7 +162,8 @@ def test_known_optimum_straight_segment():
 
 def test_ipopt_failure_is_rejected_and_reported():
     before = _u_shape_plan()
-    after = refine(before, max_iterations=4, options=RefineOptions(ipopt={"max_iter": 1}))
+    options = RefineOptions(ipopt={"max_iter": 1}, accept_inexact=False)
+    after = refine(before, max_iterations=4, options=options)
     report = after.extras["refinement"]
     assert report["accepted_steps"] == 0
     assert report["outer_iterations"] == 4
@@ -226,9 +227,16 @@ def test_collapse_reaches_zero_on_crossing_cuts():
     if name not in polygons:
         pytest.skip("shared polygons absent")
     before = plan(polygons[name], seed=0)
-    after = refine(before)
+    # with exact-checked inexact ipopt iterates the trust region itself reaches 0 here,
+    # and stops there; without them it is the polish that gets there
+    default = refine(before)
+    _check_invariants(before, default)
+    assert default.v_prime == 0.0
+    assert default.extras["refinement"]["stop_reason"] == "v' is 0"
+    former = {"accept_inexact": False, "ipopt": {"max_iter": 300}}  # the issue-4 settings
+    after = refine(before, options=RefineOptions(**former))
     _check_invariants(before, after)
     assert after.v_prime == 0.0
     assert after.extras["refinement"]["collapse"]["accepted"]
-    off = refine(before, options=RefineOptions(collapse_length=0.0))
+    off = refine(before, options=RefineOptions(collapse_length=0.0, **former))
     assert 0.0 < off.v_prime < 1e-5
