@@ -66,7 +66,7 @@ from scipy.optimize import linprog
 
 from optim.corridor import Corridor, CorridorBuilder
 from proute.geometry import Environment
-from proute.pipeline import Plan, Stage
+from proute.pipeline import BUDGET_EXHAUSTED, Plan, Stage
 from proute.route import Route
 from proute.speeds import SpeedReport, compute_speeds
 
@@ -793,7 +793,8 @@ def refine(
     max_iterations
         Outer (trust-region) iterations, one inner solve each.
     time_limit_s
-        Wall-clock budget; the best route found so far is returned when it runs out.
+        Wall-clock budget; the best route found so far is returned when it runs out, and
+        the stage's status is then ``budget_exhausted`` (issue 15). 0 runs nothing.
     seed
         Accepted for API symmetry; the method is deterministic (no randomness is drawn).
     options
@@ -1007,7 +1008,8 @@ def refine(
             break
 
     collapse: dict[str, Any] = {"tried": False, "accepted": False}
-    if max_iterations > 0 and current.finite_max > 0.0 and opts.collapse_length > 0.0:
+    in_time = time.perf_counter() - t_start < time_limit_s
+    if max_iterations > 0 and current.finite_max > 0.0 and opts.collapse_length > 0.0 and in_time:
         t0 = time.perf_counter()
         moved = _collapse_short_edges(
             env, route, slide_cut, base_fixed, opts.collapse_length * frame.scale
@@ -1046,7 +1048,8 @@ def refine(
         "slide_representatives": slide_representatives,
         "seed": _resolve_seed(seed),
     }
-    stage = Stage("refined", route, final.speeds.v_prime, seconds)
+    status = BUDGET_EXHAUSTED if stop == StopReason.TIME_LIMIT else "done"
+    stage = Stage("refined", route, final.speeds.v_prime, seconds, status)
     return plan.with_stage(stage, final.speeds, refinement=report)
 
 

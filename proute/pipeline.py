@@ -36,6 +36,10 @@ FloatArray = NDArray[np.float64]
 VERSION = "0.1.0"
 #: Stage trees larger than this are not embedded in the plan document (Stage.to_dict).
 MAX_STAGE_ROUTE_VERTICES = 5000
+#: Stage status when the plan's time budget ran out (issue 15).
+BUDGET_EXHAUSTED = "budget_exhausted"
+#: The clock of the plan's budget (a module attribute so tests can drive it).
+_clock = time.perf_counter
 
 
 @dataclass(frozen=True)
@@ -51,13 +55,18 @@ class Stage:
     v_prime
         v' of the stage's route (``math.inf`` when unbounded).
     seconds
-        Wall-clock time of the stage.
+        Wall-clock time of the stage (its speed table included).
+    status
+        ``"done"``, or ``"budget_exhausted"`` when the plan's ``time_limit_s`` ran out
+        before or during the stage: its route is then the best valid route so far (the
+        previous stage's, when the stage did not run).
     """
 
     name: str
     route: Route
     v_prime: float
     seconds: float
+    status: str = "done"
 
     def to_dict(self) -> dict[str, Any]:
         """The stage's entry in the plan document's ``stages`` list.
@@ -73,6 +82,7 @@ class Stage:
             "length": self.route.length,
             "v_prime": None if math.isinf(self.v_prime) else self.v_prime,
             "seconds": self.seconds,
+            "status": self.status,
         }
         if self.route.n_vertices <= MAX_STAGE_ROUTE_VERTICES:
             out["route"] = self.route.to_dict()
@@ -128,6 +138,11 @@ class Plan:
     def v_prime(self) -> float:
         """v' of the final route."""
         return self.speeds.v_prime
+
+    @property
+    def budget_exhausted(self) -> bool:
+        """Whether some stage ran out of the plan's time budget (its route is still valid)."""
+        return any(s.status == BUDGET_EXHAUSTED for s in self.stages)
 
     def with_stage(self, stage: Stage, speeds: SpeedReport, **extras: Any) -> Plan:
         """A copy with one more stage that becomes the final route."""
@@ -201,6 +216,7 @@ def plan(
     seed: int | np.random.Generator | None = None,
     intruder_speed: float = 1.0,
     rrt: RRTOptions | Mapping[str, Any] | None = None,
+    time_limit_s: float | None = None,
 ) -> Plan:
     """Plan a p-route: Algorithms 1, 2, representatives, Algorithm 5, speeds (SPEC.md 6-8).
 
@@ -214,6 +230,12 @@ def plan(
         v_I > 0 (speeds scale with it).
     rrt
         :class:`RRTOptions` or a mapping of its fields.
+    time_limit_s
+        Budget of this call (issue 15); None: only the RRT's own limit. Algorithm 1 and
+        its extension get at most what is left of it (a route must exist: running out
+        there raises PlannerExhausted). The speed tables of a stage always complete (a
+        v' must be exact); a stage that would start after the budget ran out is not run
+        and reported with status ``budget_exhausted`` and the previous stage's route.
 
     Returns
     -------
@@ -239,10 +261,17 @@ def plan(
     if not env.essential_cuts:
         return _convex_plan(env, seed_used, intruder_speed)
 
+    started = _clock()
+
+    def left() -> float:
+        return math.inf if time_limit_s is None else time_limit_s - (_clock() - started)
+
+    if time_limit_s is not None:
+        options = replace(options, time_limit_s=min(options.time_limit_s, max(left(), 1e-3)))
     checker = ValidityChecker(env)
-    t0 = time.perf_counter()
+    t0 = _clock()
     grown = grow_rrt(env, seed=rng, options=options, checker=checker)
-    t_rrt = time.perf_counter() - t0
+    t_rrt = _clock() - t0
     if grown.status != "success":
         # what to raise, with the other budget's use (a user's next request): the iteration
         # cap often binds long before the time limit (200000 iterations took ~4 s on
@@ -252,7 +281,13 @@ def plan(
             f"its {options.time_limit_s:g} s time limit)"
             if grown.status == "exhausted_iterations"
             else f"rrt.time_limit_s (this run drew {grown.iterations} of its "
-            f"{options.max_iterations} iterations)"
+            f"{options.max_iterations} iterations"
+            + (
+                ""
+                if time_limit_s is None
+                else f"; the plan's time_limit_s {time_limit_s:g} s caps it"
+            )
+            + ")"
         )
         raise PlannerExhausted(
             f"Algorithm 1 stopped ({grown.status}) after {grown.iterations} iterations with "
@@ -265,14 +300,27 @@ def plan(
         )
     iterations = grown.iterations
 
-    t0 = time.perf_counter()
+    t0 = _clock()
+    if time_limit_s is not None:
+        options = replace(options, time_limit_s=max(left(), 1e-3))
     pruned = prune(grown.route)
     route, unserved, extra = _complete_representatives(env, pruned, rng, options, checker)
     iterations += extra
-    t_prune = time.perf_counter() - t0
+    # the pruned table belongs to the pruned stage (issue 15: it was outside every timer)
     pruned_speeds = compute_speeds(env, route, intruder_speed=intruder_speed, unserved=unserved)
+    t_prune = _clock() - t0
 
-    t0 = time.perf_counter()
+    if left() <= 0.0:
+        stages = (
+            Stage("rrt", grown.route, pruned_speeds.v_prime, t_rrt),
+            Stage("pruned", route, pruned_speeds.v_prime, t_prune),
+            Stage("simplified", route, pruned_speeds.v_prime, 0.0, BUDGET_EXHAUSTED),
+        )
+        return Plan(
+            env, route, pruned_speeds, stages, seed_used, intruder_speed, iterations, unserved
+        )
+
+    t0 = _clock()
     simplified = simplify(env, route)
     speeds = compute_speeds(env, simplified, intruder_speed=intruder_speed, unserved=unserved)
     if speeds.v_prime > pruned_speeds.v_prime:
@@ -283,7 +331,7 @@ def plan(
         # extra speed tables are paid only then.
         simplified = simplify(env, route, accept=_no_rise(env, intruder_speed, unserved))
         speeds = compute_speeds(env, simplified, intruder_speed=intruder_speed, unserved=unserved)
-    t_simplify = time.perf_counter() - t0
+    t_simplify = _clock() - t0
 
     stages = (
         Stage("rrt", grown.route, pruned_speeds.v_prime, t_rrt),

@@ -95,6 +95,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             body["seed"] = args.seed
         if args.no_refine:
             body["refine"] = {"enabled": False}
+        body["time_limit_s"] = args.time_limit
         request = PlanRequest.model_validate(body)
     except (OSError, ValueError, InputError) as exc:
         if isinstance(exc, ValidationError):
@@ -154,10 +155,21 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
 
 def _add_plan(subparsers: Any) -> None:
+    from service.schemas import DEFAULT_PLAN_TIME_LIMIT_S
+
     p = subparsers.add_parser("plan", help="plan a p-route and print the plan document")
     p.add_argument("polygon", metavar="POLYGON.json")
     p.add_argument("--seed", type=int, default=None, help="random seed (recorded in the plan)")
     p.add_argument("--no-refine", action="store_true", help="skip the CasADi refinement")
+    p.add_argument(
+        "--time-limit",
+        type=float,
+        default=DEFAULT_PLAN_TIME_LIMIT_S,
+        metavar="SECONDS",
+        help="budget of the whole plan, split between the stages (default "
+        f"{DEFAULT_PLAN_TIME_LIMIT_S:g}); out of it, the best valid route so far is returned "
+        "with a budget_exhausted stage status",
+    )
     p.add_argument("--svg", metavar="OUT.svg", default=None, help="also write an SVG picture")
     p.set_defaults(func=_cmd_plan)
 

@@ -17,6 +17,7 @@ import json
 import math
 import signal
 import threading
+import time
 import traceback
 from collections.abc import Callable, Mapping
 from types import FrameType, ModuleType
@@ -26,6 +27,11 @@ from proute.errors import OutsidePolygon, PlannerExhausted, ProuteError
 from service.schemas import PlanRequest
 
 __all__ = ["encode_document", "finite", "plan_document", "run_plan_job"]
+
+#: Share of the plan's ``time_limit_s`` that Algorithm 1 may use unless ``rrt.time_limit_s``
+#: overrides it (issue 15). Without a tree there is no route at all, so it gets the
+#: largest share; the pair tables always complete and the refiner takes what is left.
+RRT_SHARE = 0.5
 
 
 def _optional_module(name: str) -> ModuleType | None:
@@ -120,7 +126,13 @@ def plan_document(request: Mapping[str, Any] | PlanRequest) -> dict[str, Any]:
     """
     from proute.geometry import Environment
 
+    started = time.perf_counter()
     req = request if isinstance(request, PlanRequest) else PlanRequest.model_validate(request)
+    budget = req.time_budget_s()
+
+    def left() -> float:
+        return budget - (time.perf_counter() - started)
+
     polygon = req.polygon.model_dump() if hasattr(req.polygon, "model_dump") else req.polygon
     env = Environment(polygon)
     if req.intruder_start is not None and not env.contains_point(req.intruder_start):
@@ -131,19 +143,32 @@ def plan_document(request: Mapping[str, Any] | PlanRequest) -> dict[str, Any]:
         )
     from proute.pipeline import plan as run_pipeline
 
+    rrt = req.rrt.model_dump()
+    if "time_limit_s" not in req.rrt.model_fields_set and not req.legacy_budget():
+        rrt["time_limit_s"] = RRT_SHARE * budget
     result = run_pipeline(
-        env, seed=req.seed, intruder_speed=req.intruder_speed, rrt=req.rrt.model_dump()
+        env,
+        seed=req.seed,
+        intruder_speed=req.intruder_speed,
+        rrt=rrt,
+        time_limit_s=max(left(), 1e-3),
     )
     if req.refine.enabled:
         # optim.refine comes from the refiner engineer; until it lands the plan stops at
         # the simplified stage (API.md: no "refined" stage then). Not faked here.
         refine = _refiner()
         if refine is not None:
+            # the refiner gets what is left of the plan's budget (its own limit, when the
+            # request gives one, is an override capped by that); with nothing left it
+            # reports a budget_exhausted stage holding the simplified route
+            limit = max(left(), 0.0)
+            if "time_limit_s" in req.refine.model_fields_set:
+                limit = min(limit, req.refine.time_limit_s)
             result = refine(
                 result,
                 slide_representatives=req.refine.slide_representatives,
                 max_iterations=req.refine.max_iterations,
-                time_limit_s=req.refine.time_limit_s,
+                time_limit_s=limit,
                 seed=req.seed if req.seed is not None else result.seed,
             )
     if req.game.enabled:

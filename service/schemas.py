@@ -38,6 +38,10 @@ Ring = Annotated[list[Point], Field(max_length=HARD_MAX_VERTICES)]
 PlanId = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_-]+$")]
 
 
+#: Default of PlanRequest.time_limit_s and ``proute plan --time-limit`` (issue 15).
+DEFAULT_PLAN_TIME_LIMIT_S = 60.0
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -93,6 +97,18 @@ class PlanRequest(_Strict):
     rrt: RRTRequestOptions = Field(default_factory=RRTRequestOptions)
     refine: RefineOptions = Field(default_factory=RefineOptions)
     game: GameOptions = Field(default_factory=GameOptions)
+    time_limit_s: Annotated[
+        float,
+        Field(
+            strict=True,
+            allow_inf_nan=False,
+            gt=0,
+            le=3600,
+            description="one budget for the whole plan, split between the stages by the "
+            "planner (rrt.time_limit_s and refine.time_limit_s, when given, override "
+            "their stage's share, capped by what is left)",
+        ),
+    ] = DEFAULT_PLAN_TIME_LIMIT_S
 
     def ring(self) -> list[list[float]]:
         """The outer ring as given (holes are refused later, by the library)."""
@@ -107,8 +123,23 @@ class PlanRequest(_Strict):
         return len(self.polygon)
 
     def time_budget_s(self) -> float:
-        """The plan's own time limits added up."""
+        """The whole plan's budget (issue 15).
+
+        ``time_limit_s`` when given. A request written before it existed that sets a
+        stage's limit but not ``time_limit_s`` keeps its former meaning: the stage
+        limits added up (so its stages are not cut short by the new default).
+        """
+        if not self.legacy_budget():
+            return self.time_limit_s
         return self.rrt.time_limit_s + (self.refine.time_limit_s if self.refine.enabled else 0.0)
+
+    def legacy_budget(self) -> bool:
+        """Whether the budget is the stage limits added up (see :meth:`time_budget_s`)."""
+        if "time_limit_s" in self.model_fields_set:
+            return False
+        rrt_set = "time_limit_s" in self.rrt.model_fields_set
+        refine_set = self.refine.enabled and "time_limit_s" in self.refine.model_fields_set
+        return rrt_set or refine_set
 
 
 class _Open(BaseModel):
