@@ -24,12 +24,27 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import shapely
+from numpy.typing import NDArray
 
-from proute.geometry import Environment
-from proute.geometry.shadows import ShadowUnion, shadow_extremes_along_segment
+from proute.geometry import Environment, predicates
+from proute.geometry.environment import Pocket
+
+# the prepared Vis(v) shapes of the shadow module (cached on the environment), shared so
+# that the bounds and the exact shadows test visibility against the same polygons
+from proute.geometry.shadows import ShadowUnion, _vis_shapes, shadow_extremes_along_segment
 from proute.route import Route
 
-__all__ = ["EdgeShadows", "PairSpeed", "SpeedReport", "compute_speeds", "pair_regions"]
+__all__ = [
+    "EdgeShadows",
+    "PairSpeed",
+    "SpeedReport",
+    "compute_speeds",
+    "pair_regions",
+    "tree_shadow_bounds",
+]
+
+FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -78,9 +93,14 @@ class SpeedReport:
     worst_pair
         (i*, j*) or None without pairs.
     pairs
-        Every pair row.
+        The evaluated pair rows, in (i, j) order: every pair of the table, or with a
+        pruned evaluation (:func:`compute_speeds`) every pair whose upper bound reached
+        the threshold; every pair left out has v'_ij below it.
     unserved
         Reflex vertices seen by the route without a representative (v' unbounded).
+    pairs_in_table
+        Pairs of the whole table (k (k - 1) / 2 for k representatives); None: all of
+        them are in ``pairs``.
     """
 
     v_prime: float
@@ -88,11 +108,17 @@ class SpeedReport:
     worst_pair: tuple[int, int] | None
     pairs: tuple[PairSpeed, ...]
     unserved: tuple[int, ...] = ()
+    pairs_in_table: int | None = None
 
     @property
     def bounded(self) -> bool:
         """Whether v' is finite."""
         return math.isfinite(self.v_prime)
+
+    @property
+    def table_size(self) -> int:
+        """Pairs of the whole table (evaluated or not)."""
+        return len(self.pairs) if self.pairs_in_table is None else self.pairs_in_table
 
     @property
     def rho(self) -> float:
@@ -107,7 +133,15 @@ class SpeedReport:
             "rho": self.rho if self.bounded else None,
             "worst_pair": list(self.worst_pair) if self.worst_pair else None,
             "pairs": [p.to_dict() for p in self.pairs],
+            "pairs_in_table": self.table_size,
+            "pairs_evaluated": len(self.pairs),
         }
+        if self.table_size != len(self.pairs):
+            out["pairs_note"] = (
+                f"{len(self.pairs)} of {self.table_size} pairs evaluated exactly: the others "
+                "have an upper bound L_ij / d(U_i, U_j) on v'_ij below the largest finite "
+                "v'_ij (U: the tree-wide superset of R', SPEC.md section 7)"
+            )
         if self.unserved:
             out["unbounded_reason"] = (
                 "the route sees reflex vertices "
@@ -189,12 +223,19 @@ def pair_regions(
     )
 
 
+#: Slack on the lower bound of D_ij, in multiples of ``env.eps`` (the exact distance
+#: treats pockets within tolerance as touching).
+_BOUND_SLACK = 10.0
+
+
 def compute_speeds(
     env: Environment,
     route: Route,
     *,
     intruder_speed: float = 1.0,
     unserved: Sequence[int] = (),
+    prune: bool = False,
+    evaluate_above: float = 1.0,
 ) -> SpeedReport:
     """The pair table and v' of a route (SPEC.md section 7).
 
@@ -208,36 +249,244 @@ def compute_speeds(
         v_I.
     unserved
         Reflex vertices the route sees without a representative: v' is then unbounded.
+    prune
+        Evaluate only the pairs that can matter (issue 15): every pair gets a cheap upper
+        bound L_ij / LB_ij, where LB_ij <= D_ij is the Euclidean distance between
+        tree-wide supersets U_i of R'_ij(p_i) (:func:`tree_shadow_bounds`); pairs are
+        evaluated exactly in decreasing order of bound until the bound falls below
+        ``evaluate_above`` times the largest finite v'_ij found. Every unbounded pair
+        (its bound is infinite) is evaluated, so v', the worst pair, the finite maximum
+        and the unbounded pairs are those of the full table. Off by default, measured:
+        on office-17-0 (1770 pairs), randsimple-80-1/100-1 and office-17-3 it evaluates
+        50-75 % of the pairs but is not faster (5.3 s full vs 7.2 s pruned, 1.9 vs 1.9,
+        2.1 vs 2.4, 2.3 vs 2.0 s at load ~9), because most bounds are infinite (the
+        supersets touch) and the per-(vertex, edge) shadows, which the evaluated pairs
+        still need, are most of the cost. The plan document therefore keeps its full
+        table.
+    evaluate_above
+        The pruning threshold as a fraction of the largest finite v'_ij (in (0, 1]); the
+        refiner asks for its active set this way.
 
     Returns
     -------
     SpeedReport
+        With the evaluated rows in ``pairs`` and the table's size in ``pairs_in_table``.
     """
     reps = route.representatives
+    k = len(reps)
+    n_table = k * (k - 1) // 2
+    if not (0.0 < evaluate_above <= 1.0):
+        raise ValueError(f"evaluate_above must be in (0, 1], got {evaluate_above}")
     cache = EdgeShadows(env, route)
-    geodesic = env.geodesic
-    rows: list[PairSpeed] = []
     index = route.index
-    for i in range(len(reps)):
-        for j in range(i + 1, len(reps)):
-            length = index.path_length(reps[i].vertex, reps[j].vertex)
-            if length <= env.eps:
-                rows.append(PairSpeed(i, j, length, None, 0.0))
-                continue
-            r_i, r_j, _ = pair_regions(env, route, i, j, cache=cache)
-            region_i, region_j = r_i.pockets, r_j.pockets
-            if not region_i or not region_j:
-                rows.append(PairSpeed(i, j, length, None, 0.0))
-                continue
-            distance = geodesic.region_distance(region_i, region_j)
-            speed = math.inf if distance <= env.eps else intruder_speed * length / distance
-            rows.append(PairSpeed(i, j, length, distance, speed))
+    lengths = {
+        (i, j): index.path_length(reps[i].vertex, reps[j].vertex)
+        for i in range(k)
+        for j in range(i + 1, k)
+    }
+    if prune and len(route.edges):
+        order = _pair_bounds(env, route, lengths, intruder_speed)
+    else:
+        prune = False
+        order = [(math.inf, i, j, None) for (i, j) in lengths]
+    rows: list[PairSpeed] = []
+    best = 0.0  # largest finite v'_ij evaluated
+    for bound, i, j, refine_bound in order:
+        if bound < evaluate_above * best:
+            break  # every later bound is smaller still
+        if refine_bound is not None and refine_bound() < evaluate_above * best:
+            continue
+        row = _exact_row(env, route, i, j, lengths[(i, j)], cache, intruder_speed)
+        rows.append(row)
+        if math.isfinite(row.speed):
+            best = max(best, row.speed)
+    rows.sort(key=lambda r: (r.i, r.j))
+    size = n_table if prune else None
     if unserved:
-        return SpeedReport(math.inf, intruder_speed, None, tuple(rows), tuple(unserved))
+        return SpeedReport(math.inf, intruder_speed, None, tuple(rows), tuple(unserved), size)
     if not rows:
-        return SpeedReport(0.0, intruder_speed, None, ())
+        return SpeedReport(0.0, intruder_speed, None, (), (), size)
     speeds = np.array([r.speed for r in rows])
-    worst = int(np.argmax(speeds))
+    worst = int(np.argmax(speeds))  # the first maximum in (i, j) order, as for a full table
     return SpeedReport(
-        float(speeds[worst]), intruder_speed, (rows[worst].i, rows[worst].j), tuple(rows)
+        float(speeds[worst]),
+        intruder_speed,
+        (rows[worst].i, rows[worst].j),
+        tuple(rows),
+        (),
+        size,
     )
+
+
+def _exact_row(
+    env: Environment,
+    route: Route,
+    i: int,
+    j: int,
+    length: float,
+    cache: EdgeShadows,
+    intruder_speed: float,
+) -> PairSpeed:
+    """One exact row of the table (SPEC.md section 7)."""
+    if length <= env.eps:
+        return PairSpeed(i, j, length, None, 0.0)
+    r_i, r_j, _ = pair_regions(env, route, i, j, cache=cache)
+    region_i, region_j = r_i.pockets, r_j.pockets
+    if not region_i or not region_j:
+        return PairSpeed(i, j, length, None, 0.0)
+    distance = env.geodesic.region_distance(region_i, region_j)
+    speed = math.inf if distance <= env.eps else intruder_speed * length / distance
+    return PairSpeed(i, j, length, distance, speed)
+
+
+def _pair_bounds(
+    env: Environment, route: Route, lengths: dict[tuple[int, int], float], intruder_speed: float
+) -> list[tuple[float, int, int, Any]]:
+    """Pairs in decreasing order of a cheap upper bound on v'_ij.
+
+    Each entry is ``(bound, i, j, refine)``: ``bound = v_I L_ij / d_box`` with d_box the
+    distance between the bounding boxes of the supersets U_i, U_j, and ``refine()`` the
+    tighter ``v_I L_ij / d(U_i, U_j)`` (shapely, computed only for the pairs reached).
+    D_ij >= d(U_i, U_j) >= d_box because R'_ij(p_i) lies in U_i and a geodesic is at
+    least as long as the straight distance; both are lowered by ``_BOUND_SLACK eps``
+    (the exact D_ij calls pockets within tolerance touching).
+    """
+    reps = route.representatives
+    supersets = tree_shadow_bounds(env, route, sorted({r.reflex_vertex for r in reps}))
+    slack = _BOUND_SLACK * env.eps
+    boxes: dict[int, FloatArray | None] = {}
+    shapes: dict[int, list[Any]] = {}
+    for kv, pockets in supersets.items():
+        if pockets:
+            rings = np.vstack([p.ring for p in pockets])
+            boxes[kv] = np.concatenate([rings.min(axis=0), rings.max(axis=0)])
+        else:
+            boxes[kv] = None
+        shapes[kv] = [_region_shape(p.ring) for p in pockets]
+    out: list[tuple[float, int, int, Any]] = []
+    for (i, j), length in lengths.items():
+        ki, kj = reps[i].reflex_vertex, reps[j].reflex_vertex
+        bi, bj = boxes[ki], boxes[kj]
+        if length <= env.eps or bi is None or bj is None:
+            out.append((0.0, i, j, None))  # v'_ij = 0: L_ij = 0 or an empty region
+            continue
+        gap = np.maximum(np.maximum(bi[:2] - bj[2:], bj[:2] - bi[2:]), 0.0)
+        d_box = float(np.hypot(*gap)) - slack
+        bound = math.inf if d_box <= slack else intruder_speed * length / d_box
+
+        def refine(ki: int = ki, kj: int = kj, length: float = length) -> float:
+            d = min(a.distance(b) for a in shapes[ki] for b in shapes[kj]) - slack
+            return math.inf if d <= slack else intruder_speed * length / d
+
+        out.append((bound, i, j, refine))
+    out.sort(key=lambda e: (-e[0], e[1], e[2]))
+    return out
+
+
+def tree_shadow_bounds(
+    env: Environment, route: Route, vertices: Sequence[int]
+) -> dict[int, tuple[Pocket, ...]]:
+    """Per reflex vertex v: pockets U_v holding A_v(x) for every x on the route.
+
+    SPEC.md sections 4 and 7. Hence R'_ij(p_i) lies in U_{v(i)} for every pair, and
+    d(U_{v(i)}, U_{v(j)}) <= D_ij: the lower bound of the pruned table. Cheap: no shadow
+    is evaluated, one ray per side of v.
+
+    Directions are measured as the CCW angle phi from e_w = unit(w - v) (u, w the
+    neighbours of v, P counter-clockwise, interior angle alpha > pi). For a guard at x
+    the chord of A_v(x) runs along d = unit(v - x): side ``"w"`` when phi(d) lies in
+    [0, alpha - pi], growing with phi (the ray from v turns away from edge (v, w), and
+    chords from v never cross, so the pockets are nested); side ``"u"`` when phi lies
+    in [pi, alpha], growing as phi decreases; phi in the exterior (alpha, 2 pi) is the
+    wedge (empty shadow); phi in (alpha - pi, pi) cannot be seen from v. Along a segment
+    d sweeps the shorter arc between its endpoint directions, so the largest shadow on
+    a side is at the arc's extreme in that side's interval; over the tree it is the
+    extreme over the edges that meet Vis(v) grown by 10 eps (the others see nothing of
+    v). An edge passing within 10 eps of v gets both sides' largest pockets. The pocket
+    at the extreme direction is the region the ray from v cuts off on that side, built
+    as :func:`proute.geometry.shadows.shadow` builds A_v(x).
+    """
+    out: dict[int, tuple[Pocket, ...]] = {}
+    segs = route.segments()
+    if len(segs) == 0:
+        return {int(kv): () for kv in vertices}
+    lines = shapely.linestrings(segs)
+    a, b = segs[:, 0], segs[:, 1]
+    for kv in vertices:
+        v = env.vertices[kv]
+        u, w = env.vertices[kv - 1], env.vertices[(kv + 1) % env.n]
+        e_w = (w - v) / np.hypot(*(w - v))
+        alpha = _ccw_angle(e_w, (u - v)[None, :])[0]
+        _, grown = _vis_shapes(env, kv)
+        seen = shapely.intersects(grown, lines)
+        if not seen.any():
+            out[int(kv)] = ()
+            continue
+        pa, pb = a[seen], b[seen]
+        phi_a = _ccw_angle(e_w, v - pa)
+        phi_b = _ccw_angle(e_w, v - pb)
+        sweep = (phi_b - phi_a + np.pi) % (2 * np.pi) - np.pi  # in [-pi, pi)
+        start = np.where(sweep >= 0, phi_a, phi_b)
+        end = start + np.abs(sweep)
+        near = predicates.point_segment_distance(v[None, :], pa, pb)[0] <= 10 * env.eps
+        w_top = alpha - np.pi
+        best_w = -np.inf
+        best_u = np.inf
+        for shift in (0.0, -2 * np.pi):
+            lo, hi = start + shift, end + shift
+            w_hi = np.minimum(hi, w_top)
+            hit_w = np.maximum(lo, 0.0) <= w_hi
+            if hit_w.any():
+                best_w = max(best_w, float(w_hi[hit_w].max()))
+            u_lo = np.maximum(lo, np.pi)
+            hit_u = u_lo <= np.minimum(hi, alpha)
+            if hit_u.any():
+                best_u = min(best_u, float(u_lo[hit_u].min()))
+        if near.any():
+            best_w, best_u = w_top, np.pi
+        pockets = []
+        if np.isfinite(best_w) and best_w > 0.0:
+            pockets.append(_ray_pocket(env, kv, _rotate(e_w, best_w), "w"))
+        if np.isfinite(best_u) and best_u < alpha:
+            pockets.append(_ray_pocket(env, kv, _rotate(e_w, best_u), "u"))
+        out[int(kv)] = tuple(p for p in pockets if p is not None)
+    return out
+
+
+def _region_shape(ring: FloatArray) -> Any:
+    """A pocket's region for shapely distances (a degenerate ring as its points)."""
+    pts = np.unique(np.asarray(ring, dtype=float), axis=0)
+    if len(pts) >= 3:
+        return shapely.Polygon(ring)
+    return shapely.LineString(pts) if len(pts) == 2 else shapely.Point(pts[0])
+
+
+def _ccw_angle(ref: FloatArray, vectors: FloatArray) -> FloatArray:
+    """CCW angle in [0, 2 pi) from ``ref`` to each row of ``vectors``."""
+    vec = np.asarray(vectors, dtype=float).reshape(-1, 2)
+    ang = np.arctan2(ref[0] * vec[:, 1] - ref[1] * vec[:, 0], vec @ ref)
+    return np.mod(ang, 2 * np.pi)
+
+
+def _rotate(vector: FloatArray, angle: float) -> FloatArray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([c * vector[0] - s * vector[1], s * vector[0] + c * vector[1]])
+
+
+def _ray_pocket(env: Environment, kv: int, direction: FloatArray, side: str) -> Pocket | None:
+    """The region the ray from v_kv along ``direction`` cuts off on ``side`` (or None).
+
+    The construction of :func:`proute.geometry.shadows.shadow` for a given chord
+    direction: the ray stops at a contact from the side that holds the hidden edge.
+    """
+    v = env.vertices[kv]
+    hidden = env.vertices[kv - 1] if side == "u" else env.vertices[(kv + 1) % env.n]
+    turn = float(direction[0] * (hidden - v)[1] - direction[1] * (hidden - v)[0])
+    hit = env.ray_exit(v, direction, 1 if turn > 0 else -1)
+    if hit is None:
+        return None
+    far, where = hit
+    s_v = float(env.cumulative[kv])
+    s_p = env.arc_position(where)
+    start, end = (s_v, s_p) if side == "w" else (s_p, s_v)
+    return env.make_pocket(start, end, [v, far])
