@@ -101,6 +101,8 @@ class SpeedReport:
     pairs_in_table
         Pairs of the whole table (k (k - 1) / 2 for k representatives); None: all of
         them are in ``pairs``.
+    worst_reflex
+        The reflex vertices (v(i*), v(j*)) of the worst pair, or None.
     """
 
     v_prime: float
@@ -109,6 +111,7 @@ class SpeedReport:
     pairs: tuple[PairSpeed, ...]
     unserved: tuple[int, ...] = ()
     pairs_in_table: int | None = None
+    worst_reflex: tuple[int, int] | None = None
 
     @property
     def bounded(self) -> bool:
@@ -133,6 +136,7 @@ class SpeedReport:
             "rho": self.rho if self.bounded else None,
             "worst_pair": list(self.worst_pair) if self.worst_pair else None,
             "pairs": [p.to_dict() for p in self.pairs],
+            "worst_reflex_vertices": list(self.worst_reflex) if self.worst_reflex else None,
             "pairs_in_table": self.table_size,
             "pairs_evaluated": len(self.pairs),
         }
@@ -149,8 +153,14 @@ class SpeedReport:
             )
         elif not self.bounded and self.worst_pair is not None:
             i, j = self.worst_pair
+            n_inf = sum(1 for p in self.pairs if math.isinf(p.speed))
+            where = ""
+            if self.worst_reflex is not None:
+                a, b = self.worst_reflex
+                where = f" (reflex vertices {a} and {b})"
             out["unbounded_reason"] = (
-                f"D_ij = 0 for pair ({i}, {j}): the regions R'_ij(p_i) and R'_ij(p_j) touch"
+                f"D_ij = 0 for pair ({i}, {j}){where}: the regions R'_ij(p_i) and "
+                f"R'_ij(p_j) touch ({n_inf} unbounded pair(s) in all)"
             )
         return out
 
@@ -308,13 +318,15 @@ def compute_speeds(
         return SpeedReport(0.0, intruder_speed, None, (), (), size)
     speeds = np.array([r.speed for r in rows])
     worst = int(np.argmax(speeds))  # the first maximum in (i, j) order, as for a full table
+    wi, wj = rows[worst].i, rows[worst].j
     return SpeedReport(
         float(speeds[worst]),
         intruder_speed,
-        (rows[worst].i, rows[worst].j),
+        (wi, wj),
         tuple(rows),
         (),
         size,
+        (reps[wi].reflex_vertex, reps[wj].reflex_vertex),
     )
 
 

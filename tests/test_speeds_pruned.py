@@ -122,3 +122,21 @@ def test_tree_bounds_hold_every_shadow_of_the_route(name: str) -> None:
             )
             assert inside, f"A_{k}({x.tolist()}) is not inside U_{k}"
     assert checked > 0
+
+
+def test_unbounded_reason_names_the_pair_and_its_reflex_vertices() -> None:
+    """A forced D_ij = 0: the document says which pair and which reflex vertices."""
+    from proute.speeds import PairSpeed, SpeedReport
+
+    rows = (PairSpeed(0, 1, 2.0, 0.0, math.inf), PairSpeed(0, 2, 1.0, 1.0, 1.0))
+    doc = SpeedReport(math.inf, 1.0, (0, 1), rows, worst_reflex=(7, 12)).to_dict()
+    assert doc["worst_reflex_vertices"] == [7, 12]
+    assert "pair (0, 1) (reflex vertices 7 and 12)" in doc["unbounded_reason"]
+    assert "1 unbounded pair(s)" in doc["unbounded_reason"]
+
+
+def test_worst_reflex_vertices_are_those_of_the_worst_pair() -> None:
+    p = plan(SCENES["comb"], seed=0)
+    i, j = p.speeds.worst_pair
+    reps = p.route.representatives
+    assert p.speeds.worst_reflex == (reps[i].reflex_vertex, reps[j].reflex_vertex)
