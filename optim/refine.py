@@ -830,6 +830,7 @@ def refine(
     solves: list[dict[str, Any]] = []
     models: dict[Any, _Model] = {}
     builds = 0
+    last_step = 0.0  # seconds of the last exact table of a candidate
     active: set[tuple[int, int]] = set()
     accepted = 0
     stop = StopReason.ITERATION_LIMIT
@@ -856,7 +857,11 @@ def refine(
         if phase > 0 and budget == 0:
             phase_stop = StopReason.ITERATION_LIMIT
         for _ in range(budget):
-            if time.perf_counter() - t_start > time_limit_s:
+            # a step costs one solve (capped by ipopt's max_wall_time) and one exact
+            # table (timed on the last candidate): do not start one that
+            # would end past the budget (the plan's time_limit_s is a promise to the
+            # caller, and the service stops an overrunning worker a few seconds later)
+            if time.perf_counter() - t_start + last_step > time_limit_s:
                 phase_stop = StopReason.TIME_LIMIT
                 break
             if delta < opts.min_radius:
@@ -895,7 +900,7 @@ def refine(
                 # between outer iterations; a long ipopt solve overshot it 2.7x at 100
                 # vertices): a model whose ipopt wall-time cap exceeds what is left by
                 # far is rebuilt with a smaller cap
-                left = max(time_limit_s - (time.perf_counter() - t_start), 0.5)
+                left = max(time_limit_s - (time.perf_counter() - t_start) - last_step, 0.5)
                 key = (
                     layout.kind,
                     slot_vertex,
@@ -966,7 +971,9 @@ def refine(
             new_vertices = _positions_from_z(inner.layout, z_new, route, frame, env, slide_cut)
             candidate = route.with_vertices(new_vertices)
             why = _violation(env, candidate, star, watch)
+            t_table = time.perf_counter()
             new_score = None if why else _score(env, candidate, v_i, unserved)
+            last_step = min(time.perf_counter() - t_table, 0.5 * time_limit_s)
             t_geometry += time.perf_counter() - t0
             if why is not None or new_score is None:
                 record["reason"] = why

@@ -307,10 +307,14 @@ def plan(
     route, unserved, extra = _complete_representatives(env, pruned, rng, options, checker)
     iterations += extra
     # the pruned table belongs to the pruned stage (issue 15: it was outside every timer)
+    t_table = _clock()
     pruned_speeds = compute_speeds(env, route, intruder_speed=intruder_speed, unserved=unserved)
+    t_table = _clock() - t_table
     t_prune = _clock() - t0
 
-    if left() <= 0.0:
+    # the simplified stage needs at least one more table of about the same size: not
+    # started when that would end past the budget (a table cannot stop half-way)
+    if left() <= t_table:
         stages = (
             Stage("rrt", grown.route, pruned_speeds.v_prime, t_rrt),
             Stage("pruned", route, pruned_speeds.v_prime, t_prune),
