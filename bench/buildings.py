@@ -134,6 +134,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--worker", nargs=2, metavar=("POLYGON", "BODY"), help=argparse.SUPPRESS)
     parser.add_argument("--baseline", type=Path, default=None, help="tree of the 'before' code")
+    parser.add_argument(
+        "--after", type=Path, default=None, help="tree of the 'after' code (default: this one)"
+    )
     parser.add_argument("--max-n", type=int, default=300)
     parser.add_argument("--per-class", type=int, default=1)
     parser.add_argument("--offices-only", action="store_true")
@@ -151,7 +154,7 @@ def main() -> int:
     entries = _select(args.max_n, args.per_class)
     if args.offices_only:
         entries = [e for e in entries if e["set"] == "buildings"]
-    trees = [("after", ROOT, {"time_limit_s": args.time_limit})]
+    trees = [("after", args.after or ROOT, {"time_limit_s": args.time_limit})]
     if args.baseline is not None:
         trees.append(
             ("before", args.baseline, {"refine": {"time_limit_s": args.before_refine_limit}})
@@ -163,7 +166,11 @@ def main() -> int:
 
     def job(item: tuple[dict[str, Any], str, Path, dict[str, Any]]) -> dict[str, Any]:
         entry, label, tree, body = item
-        return {"entry": entry, "label": label, **_run(tree, POLYGONS / entry["file"], body)}
+        out = {"entry": entry, "label": label, **_run(tree, POLYGONS / entry["file"], body)}
+        wall = out.get("wall")
+        done = f"{wall:.1f} s" if wall is not None else out.get("error")
+        print(f"  done {entry['name']} {label}: {done} (load {os.getloadavg()[0]:.1f})", flush=True)
+        return out
 
     work = [(e, label, tree, body) for e in entries for label, tree, body in trees]
     with ThreadPoolExecutor(max_workers=max(1, args.jobs)) as pool:
