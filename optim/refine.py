@@ -66,7 +66,7 @@ from scipy.optimize import linprog
 
 from optim.corridor import Corridor, CorridorBuilder
 from proute.geometry import Environment
-from proute.pipeline import BUDGET_EXHAUSTED, Plan, Stage
+from proute.pipeline import BUDGET_EXHAUSTED, TABLE_SECONDS, Plan, Stage
 from proute.route import Route
 from proute.speeds import SpeedReport, compute_speeds
 
@@ -830,7 +830,9 @@ def refine(
     solves: list[dict[str, Any]] = []
     models: dict[Any, _Model] = {}
     builds = 0
-    last_step = 0.0  # seconds of the last exact table of a candidate
+    # seconds of the last exact table (a step ends with one); before the first, the
+    # table of the input route as the pipeline timed it
+    last_step = float(plan.extras.get(TABLE_SECONDS, 0.0))
     active: set[tuple[int, int]] = set()
     accepted = 0
     stop = StopReason.ITERATION_LIMIT
@@ -973,7 +975,7 @@ def refine(
             why = _violation(env, candidate, star, watch)
             t_table = time.perf_counter()
             new_score = None if why else _score(env, candidate, v_i, unserved)
-            last_step = min(time.perf_counter() - t_table, 0.5 * time_limit_s)
+            last_step = time.perf_counter() - t_table
             t_geometry += time.perf_counter() - t0
             if why is not None or new_score is None:
                 record["reason"] = why

@@ -38,6 +38,9 @@ VERSION = "0.1.0"
 MAX_STAGE_ROUTE_VERTICES = 5000
 #: Stage status when the plan's time budget ran out (issue 15).
 BUDGET_EXHAUSTED = "budget_exhausted"
+#: Plan.extras key: seconds of the final route's pair table (not in the document; the
+#: refiner budgets its steps with it, since each step ends with one such table).
+TABLE_SECONDS = "table_seconds"
 #: The clock of the plan's budget (a module attribute so tests can drive it).
 _clock = time.perf_counter
 
@@ -312,21 +315,35 @@ def plan(
     t_table = _clock() - t_table
     t_prune = _clock() - t0
 
-    # the simplified stage needs at least one more table of about the same size: not
-    # started when that would end past the budget (a table cannot stop half-way)
-    if left() <= t_table:
+    t0 = _clock()
+    simplified = simplify(env, route) if left() > 0.0 else route
+    # the simplified stage needs one more table; its cost grows with the tree's edges
+    # (k x E shadow evaluations), so it is estimated from the pruned table's: the stage
+    # is not completed when that would end past the budget (a table cannot stop
+    # half-way). bench/buildings.py on the office floors (load ~13): the pruned stage
+    # (mostly its table: the first one pays the environment's lazy visibility set-up,
+    # and its tree has the most edges) took 26-59 s, the simplified stage 6-17 s.
+    estimate = t_table * len(simplified.edges) / max(len(route.edges), 1)
+    if left() <= estimate:
         stages = (
             Stage("rrt", grown.route, pruned_speeds.v_prime, t_rrt),
             Stage("pruned", route, pruned_speeds.v_prime, t_prune),
-            Stage("simplified", route, pruned_speeds.v_prime, 0.0, BUDGET_EXHAUSTED),
+            Stage("simplified", route, pruned_speeds.v_prime, _clock() - t0, BUDGET_EXHAUSTED),
         )
         return Plan(
-            env, route, pruned_speeds, stages, seed_used, intruder_speed, iterations, unserved
+            env,
+            route,
+            pruned_speeds,
+            stages,
+            seed_used,
+            intruder_speed,
+            iterations,
+            unserved,
+            extras={TABLE_SECONDS: t_table},
         )
-
-    t0 = _clock()
-    simplified = simplify(env, route)
+    t_table = _clock()
     speeds = compute_speeds(env, simplified, intruder_speed=intruder_speed, unserved=unserved)
+    t_table = _clock() - t_table
     if speeds.v_prime > pruned_speeds.v_prime:
         # SPEC.md section 11 (a documented deviation from the paper): shortcuts can move
         # the route so that shadows grow and some D_ij shrinks. When the result raised
@@ -342,7 +359,17 @@ def plan(
         Stage("pruned", route, pruned_speeds.v_prime, t_prune),
         Stage("simplified", simplified, speeds.v_prime, t_simplify),
     )
-    return Plan(env, simplified, speeds, stages, seed_used, intruder_speed, iterations, unserved)
+    return Plan(
+        env,
+        simplified,
+        speeds,
+        stages,
+        seed_used,
+        intruder_speed,
+        iterations,
+        unserved,
+        extras={TABLE_SECONDS: t_table},
+    )
 
 
 def _no_rise(
