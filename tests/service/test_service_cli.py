@@ -94,3 +94,16 @@ def test_plan_budget_exhausted_exit_3(tmp_path: Path) -> None:
     )
     assert done.returncode == EXIT_BUDGET, done.stderr
     assert "budget" in done.stderr
+
+
+def test_plan_time_limit_option(tmp_path: Path) -> None:
+    """--time-limit bounds the whole plan; a bad one is exit 2 naming the option."""
+    path = tmp_path / "l.json"
+    path.write_text(json.dumps(L_SHAPE))
+    done = _run("plan", str(path), "--seed", "1", "--time-limit", "30")
+    assert done.returncode == 0, done.stderr
+    doc = json.loads(done.stdout)
+    assert [s["status"] for s in doc["stages"]] == ["done"] * len(doc["stages"])
+    bad = _run("plan", str(path), "--time-limit", "0")
+    assert bad.returncode == 2
+    assert "time_limit_s" in bad.stderr
