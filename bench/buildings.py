@@ -140,6 +140,7 @@ def main() -> int:
     parser.add_argument("--max-n", type=int, default=300)
     parser.add_argument("--per-class", type=int, default=1)
     parser.add_argument("--offices-only", action="store_true")
+    parser.add_argument("--names", nargs="*", default=None, help="only these polygons")
     parser.add_argument("--time-limit", type=float, default=60.0)
     parser.add_argument("--before-refine-limit", type=float, default=60.0)
     parser.add_argument("--jobs", type=int, default=1, help="plans run at once (2 cores!)")
@@ -154,6 +155,8 @@ def main() -> int:
     entries = _select(args.max_n, args.per_class)
     if args.offices_only:
         entries = [e for e in entries if e["set"] == "buildings"]
+    if args.names:
+        entries = [e for e in entries if e["name"] in set(args.names)]
     trees = [("after", args.after or ROOT, {"time_limit_s": args.time_limit})]
     if args.baseline is not None:
         trees.append(
