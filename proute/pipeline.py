@@ -288,7 +288,7 @@ def plan(
             + (
                 ""
                 if time_limit_s is None
-                else f"; the plan's time_limit_s {time_limit_s:g} s caps it"
+                else f"; {time_limit_s:.3g} s were left of the plan's time_limit_s"
             )
             + ")"
         )
