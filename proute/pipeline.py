@@ -36,6 +36,13 @@ FloatArray = NDArray[np.float64]
 VERSION = "0.1.0"
 #: Stage trees larger than this are not embedded in the plan document (Stage.to_dict).
 MAX_STAGE_ROUTE_VERTICES = 5000
+#: Stage status when the plan's time budget ran out (issue 15).
+BUDGET_EXHAUSTED = "budget_exhausted"
+#: Plan.extras key: seconds of the final route's pair table (not in the document; the
+#: refiner budgets its steps with it, since each step ends with one such table).
+TABLE_SECONDS = "table_seconds"
+#: The clock of the plan's budget (a module attribute so tests can drive it).
+_clock = time.perf_counter
 
 
 @dataclass(frozen=True)
@@ -51,13 +58,18 @@ class Stage:
     v_prime
         v' of the stage's route (``math.inf`` when unbounded).
     seconds
-        Wall-clock time of the stage.
+        Wall-clock time of the stage (its speed table included).
+    status
+        ``"done"``, or ``"budget_exhausted"`` when the plan's ``time_limit_s`` ran out
+        before or during the stage: its route is then the best valid route so far (the
+        previous stage's, when the stage did not run).
     """
 
     name: str
     route: Route
     v_prime: float
     seconds: float
+    status: str = "done"
 
     def to_dict(self) -> dict[str, Any]:
         """The stage's entry in the plan document's ``stages`` list.
@@ -73,6 +85,7 @@ class Stage:
             "length": self.route.length,
             "v_prime": None if math.isinf(self.v_prime) else self.v_prime,
             "seconds": self.seconds,
+            "status": self.status,
         }
         if self.route.n_vertices <= MAX_STAGE_ROUTE_VERTICES:
             out["route"] = self.route.to_dict()
@@ -128,6 +141,11 @@ class Plan:
     def v_prime(self) -> float:
         """v' of the final route."""
         return self.speeds.v_prime
+
+    @property
+    def budget_exhausted(self) -> bool:
+        """Whether some stage ran out of the plan's time budget (its route is still valid)."""
+        return any(s.status == BUDGET_EXHAUSTED for s in self.stages)
 
     def with_stage(self, stage: Stage, speeds: SpeedReport, **extras: Any) -> Plan:
         """A copy with one more stage that becomes the final route."""
@@ -202,6 +220,7 @@ def plan(
     intruder_speed: float = 1.0,
     rrt: RRTOptions | Mapping[str, Any] | None = None,
     progress: Callable[[Stage], None] | None = None,
+    time_limit_s: float | None = None,
 ) -> Plan:
     """Plan a p-route: Algorithms 1, 2, representatives, Algorithm 5, speeds (SPEC.md 6-8).
 
@@ -220,6 +239,12 @@ def plan(
         once the pruned tree's speeds give both their v'); for progress reports of a long
         plan (the service's jobs, ``proute plan``'s progress bar). Exceptions it raises
         abort the plan (that is how a cancelled job stops).
+    time_limit_s
+        Budget of this call (issue 15); None: only the RRT's own limit. Algorithm 1 and
+        its extension get at most what is left of it (a route must exist: running out
+        there raises PlannerExhausted). The speed tables of a stage always complete (a
+        v' must be exact); a stage that would start after the budget ran out is not run
+        and reported with status ``budget_exhausted`` and the previous stage's route.
 
     Returns
     -------
@@ -249,10 +274,17 @@ def plan(
             report(stage)
         return convex
 
+    started = _clock()
+
+    def left() -> float:
+        return math.inf if time_limit_s is None else time_limit_s - (_clock() - started)
+
+    if time_limit_s is not None:
+        options = replace(options, time_limit_s=min(options.time_limit_s, max(left(), 1e-3)))
     checker = ValidityChecker(env)
-    t0 = time.perf_counter()
+    t0 = _clock()
     grown = grow_rrt(env, seed=rng, options=options, checker=checker)
-    t_rrt = time.perf_counter() - t0
+    t_rrt = _clock() - t0
     if grown.status != "success":
         # what to raise, with the other budget's use (a user's next request): the iteration
         # cap often binds long before the time limit (200000 iterations took ~4 s on
@@ -262,7 +294,13 @@ def plan(
             f"its {options.time_limit_s:g} s time limit)"
             if grown.status == "exhausted_iterations"
             else f"rrt.time_limit_s (this run drew {grown.iterations} of its "
-            f"{options.max_iterations} iterations)"
+            f"{options.max_iterations} iterations"
+            + (
+                ""
+                if time_limit_s is None
+                else f"; {time_limit_s:.3g} s were left of the plan's time_limit_s"
+            )
+            + ")"
         )
         raise PlannerExhausted(
             f"Algorithm 1 stopped ({grown.status}) after {grown.iterations} iterations with "
@@ -275,20 +313,51 @@ def plan(
         )
     iterations = grown.iterations
 
-    t0 = time.perf_counter()
+    t0 = _clock()
+    if time_limit_s is not None:
+        options = replace(options, time_limit_s=max(left(), 1e-3))
     pruned = prune(grown.route)
     route, unserved, extra = _complete_representatives(env, pruned, rng, options, checker)
     iterations += extra
-    t_prune = time.perf_counter() - t0
+    # the pruned table belongs to the pruned stage (issue 15: it was outside every timer)
+    t_table = _clock()
     pruned_speeds = compute_speeds(env, route, intruder_speed=intruder_speed, unserved=unserved)
+    t_table = _clock() - t_table
+    t_prune = _clock() - t0
     stage_rrt = Stage("rrt", grown.route, pruned_speeds.v_prime, t_rrt)
     stage_pruned = Stage("pruned", route, pruned_speeds.v_prime, t_prune)
     report(stage_rrt)
     report(stage_pruned)
 
-    t0 = time.perf_counter()
-    simplified = simplify(env, route)
+    t0 = _clock()
+    simplified = simplify(env, route) if left() > 0.0 else route
+    # the simplified stage needs one more table; its cost grows with the tree's edges
+    # (k x E shadow evaluations), so it is estimated from the pruned table's: the stage
+    # is not completed when that would end past the budget (a table cannot stop
+    # half-way). bench/buildings.py on the office floors (load ~13): the pruned stage
+    # (mostly its table: the first one pays the environment's lazy visibility set-up,
+    # and its tree has the most edges) took 26-59 s, the simplified stage 6-17 s.
+    estimate = t_table * len(simplified.edges) / max(len(route.edges), 1)
+    if left() <= estimate:
+        stage_skipped = Stage(
+            "simplified", route, pruned_speeds.v_prime, _clock() - t0, BUDGET_EXHAUSTED
+        )
+        report(stage_skipped)
+        stages = (stage_rrt, stage_pruned, stage_skipped)
+        return Plan(
+            env,
+            route,
+            pruned_speeds,
+            stages,
+            seed_used,
+            intruder_speed,
+            iterations,
+            unserved,
+            extras={TABLE_SECONDS: t_table},
+        )
+    t_table = _clock()
     speeds = compute_speeds(env, simplified, intruder_speed=intruder_speed, unserved=unserved)
+    t_table = _clock() - t_table
     if speeds.v_prime > pruned_speeds.v_prime:
         # SPEC.md section 11 (a documented deviation from the paper): shortcuts can move
         # the route so that shadows grow and some D_ij shrinks. When the result raised
@@ -297,12 +366,22 @@ def plan(
         # extra speed tables are paid only then.
         simplified = simplify(env, route, accept=_no_rise(env, intruder_speed, unserved))
         speeds = compute_speeds(env, simplified, intruder_speed=intruder_speed, unserved=unserved)
-    t_simplify = time.perf_counter() - t0
+    t_simplify = _clock() - t0
 
     stage_simplified = Stage("simplified", simplified, speeds.v_prime, t_simplify)
     report(stage_simplified)
     stages = (stage_rrt, stage_pruned, stage_simplified)
-    return Plan(env, simplified, speeds, stages, seed_used, intruder_speed, iterations, unserved)
+    return Plan(
+        env,
+        simplified,
+        speeds,
+        stages,
+        seed_used,
+        intruder_speed,
+        iterations,
+        unserved,
+        extras={TABLE_SECONDS: t_table},
+    )
 
 
 def _no_rise(
