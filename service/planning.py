@@ -23,6 +23,7 @@ from types import FrameType, ModuleType
 from typing import Any
 
 from proute.errors import OutsidePolygon, PlannerExhausted, ProuteError
+from service.document import finish_document
 from service.schemas import PlanRequest
 
 __all__ = ["encode_document", "finite", "plan_document", "run_plan_job"]
@@ -121,8 +122,7 @@ def plan_document(request: Mapping[str, Any] | PlanRequest) -> dict[str, Any]:
     from proute.geometry import Environment
 
     req = request if isinstance(request, PlanRequest) else PlanRequest.model_validate(request)
-    polygon = req.polygon.model_dump() if hasattr(req.polygon, "model_dump") else req.polygon
-    env = Environment(polygon)
+    env = Environment(req.geometry())
     if req.intruder_start is not None and not env.contains_point(req.intruder_start):
         raise OutsidePolygon(
             f"intruder_start {req.intruder_start} is not in the polygon",
@@ -154,7 +154,8 @@ def plan_document(request: Mapping[str, Any] | PlanRequest) -> dict[str, Any]:
     doc = finite(result.to_dict())
     if req.intruder_start is not None:
         _guard_start(doc, list(req.intruder_start))
-    return doc
+    # issue 17: summary and warnings added, stage trees only on request (service.document)
+    return finish_document(doc, ring=req.ring(), include=req.include)
 
 
 class _HardTimeout(BaseException):

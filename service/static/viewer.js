@@ -624,6 +624,7 @@
     body.rrt = goalBias === null ? {} : { goal_bias: goalBias };
     body.intruder_speed = readNumber("intruder-speed", { min: 1e-6, max: 1e9, label: "the intruder speed" });
     body.refine = { enabled: $("refine").checked };
+    body.include = ["trees"]; // the viewer draws every stage's tree
     return body;
   }
 
