@@ -18,6 +18,7 @@ from fastapi.responses import JSONResponse
 from starlette.concurrency import run_in_threadpool
 
 from proute import __version__
+from service.apidocs import install_api_docs
 from service.contexts import ContextCache
 from service.deps import resolve_settings
 from service.errors import install_error_handlers
@@ -118,7 +119,10 @@ def create_app(settings: Settings | None = None) -> ProuteApp:
         version=__version__,
         summary="p-routes: a guard's route keeping line-of-sight with an intruder in a polygon",
         lifespan=lifespan,
+        docs_url=None,  # /docs and /redoc without a CDN: service.apidocs
+        redoc_url=None,
     )
+    install_api_docs(app)
     if settings is not None:
         app.dependency_overrides[get_settings] = lambda: settings
 

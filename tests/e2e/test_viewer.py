@@ -338,3 +338,51 @@ def test_bundled_examples_plan(client: httpx.Client) -> None:
         body = {"polygon": polygon, "seed": 1, "refine": {"enabled": False}}
         response = client.post("/plan", json=body)
         assert response.status_code == 201, (example["id"], response.text)
+
+
+def _offline_page(browser_context: Any) -> tuple[Any, list[str]]:
+    """A page whose requests to any host but 127.0.0.1 fail (and are recorded)."""
+    page = browser_context.new_page()
+    page.set_default_timeout(WAIT_MS)
+    blocked: list[str] = []
+
+    def route(request_route: Any) -> None:
+        url = request_route.request.url
+        if url.startswith("http://127.0.0.1:"):
+            request_route.continue_()
+        else:
+            blocked.append(url)
+            request_route.abort()
+
+    page.route("**/*", route)
+    page.console_log = ConsoleLog(page)
+    return page, blocked
+
+
+def test_swagger_ui_renders_offline(browser_context: Any, live_server: LiveServer) -> None:
+    page, blocked = _offline_page(browser_context)
+    try:
+        page.goto(f"{live_server.base_url}/docs")
+        page.wait_for_selector(".swagger-ui .opblock-summary-path[data-path='/plan']")
+        page.wait_for_selector(".swagger-ui .opblock-summary-path[data-path='/track']")
+        page.wait_for_selector(".swagger-ui section.models")
+        page.screenshot(path=str(ARTIFACTS / "docs.png"))
+    finally:
+        page.close()
+    assert blocked == [], blocked  # nothing came from a CDN
+    assert page.console_log.errors == []
+
+
+def test_redoc_renders_offline(browser_context: Any, live_server: LiveServer) -> None:
+    page, blocked = _offline_page(browser_context)
+    try:
+        page.goto(f"{live_server.base_url}/redoc")
+        page.wait_for_selector("h2:has-text('Plan a p-route for a polygon')")
+        page.screenshot(path=str(ARTIFACTS / "redoc.png"))
+        # a field description of the schema is rendered
+        page.wait_for_selector("text=the intruder's top speed", state="attached")
+    finally:
+        page.close()
+    # ReDoc's bundle hard-codes its "powered by" logo image on its CDN; it is blocked here
+    # and the page renders without it (above). Nothing else may leave the machine.
+    assert [u for u in blocked if not u.endswith("/redoc/logo-mini.svg")] == [], blocked
