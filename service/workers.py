@@ -12,14 +12,24 @@
   it. The pool is rebuilt at once, and each job that was in the broken pool is re-run
   alone in a fresh single-process executor: the job that crashes alone is the culprit and
   gets ``worker_failed``; the others succeed. So a crash fails only its own request.
+- Workers die with the server (issue 17): each asks the kernel for SIGKILL when its parent
+  dies (Linux ``prctl(PR_SET_PDEATHSIG)``, :func:`die_with_parent`). A worker's parent is
+  the fork server, which exits by itself when the server's end of its "alive" pipe closes
+  (``multiprocessing.forkserver``), so kill -9 of the server takes the fork server, then
+  every worker and its in-flight plan, with it; the resource tracker exits when the last
+  holder of its pipe is gone.
 """
 
 from __future__ import annotations
 
 import asyncio
+import ctypes
+import ctypes.util
 import logging
 import multiprocessing
 import os
+import signal
+import sys
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -32,6 +42,60 @@ __all__ = ["PlanningPool"]
 logger = logging.getLogger("proute.workers")
 
 _PRELOAD = ["numpy", "shapely", "scipy.spatial", "proute.pipeline", "service.planning"]
+
+
+#: ``prctl`` option: the signal a process gets when its parent exits (linux/prctl.h).
+PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(sig: int = signal.SIGKILL) -> bool:
+    """Ask the kernel to send ``sig`` to this process when its parent exits (Linux).
+
+    Returns
+    -------
+    bool
+        False where ``prctl`` is unavailable (not Linux): workers then outlive a killed
+        server, as before, until their plan ends.
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    parent = os.getppid()
+    libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
+    if libc.prctl(PR_SET_PDEATHSIG, sig, 0, 0, 0) != 0:
+        return False
+    if os.getppid() != parent:  # the parent died before prctl took effect
+        os.kill(os.getpid(), sig)
+    return True
+
+
+def _release_forkserver() -> None:
+    """Close this worker's copy of the fork server's "alive" pipe.
+
+    The fork server exits when every holder of that pipe's write end is gone; it hands a
+    copy to each process it forks, so a worker would keep it alive after the server died,
+    and the fork server would keep the worker (its child) from getting its parent-death
+    signal: both lived on. A planning worker forks nothing, so it needs no copy. Found by
+    tests/service/test_service_orphans.py (kill -9 left the fork server and workers).
+    """
+    from multiprocessing import forkserver
+
+    server = getattr(forkserver, "_forkserver", None)
+    fd = getattr(server, "_forkserver_alive_fd", None)
+    if isinstance(fd, int):
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+        server._forkserver_alive_fd = None
+
+
+def _worker_start(nice: int) -> None:
+    """Initializer of every planning process: die with the parent, then lower priority."""
+    from service.planning import worker_init
+
+    _release_forkserver()  # a no-op in a spawned worker (no fork server copy)
+    die_with_parent()
+    worker_init(nice)
 
 
 def _context() -> multiprocessing.context.BaseContext:
@@ -81,12 +145,10 @@ class PlanningPool:
         self._closed = False
 
     def _new_executor(self, workers: int) -> ProcessPoolExecutor:
-        from service.planning import worker_init
-
         return ProcessPoolExecutor(
             max_workers=workers,
             mp_context=self._ctx,
-            initializer=worker_init,
+            initializer=_worker_start,
             initargs=(self.nice,),
         )
 
@@ -150,9 +212,17 @@ class PlanningPool:
             )
         self._admitted += 1
         try:
-            return await self._run_admitted(fn, args, hard_limit_s)
+            result = await self._run_admitted(fn, args, hard_limit_s)
         finally:
             self._admitted -= 1
+        error = result.get("error") if isinstance(result, dict) else None
+        if isinstance(error, dict) and error.get("reason") == "hard_time_limit":
+            # the worker stopped its own plan at the hard limit (SIGALRM, service.planning)
+            logger.warning(
+                "planning job stopped at its hard time limit",
+                extra={"limit_s": hard_limit_s, "reason": "hard_time_limit"},
+            )
+        return result
 
     async def _run_admitted(
         self, fn: Callable[..., Any], args: tuple[Any, ...], limit: float
@@ -177,6 +247,10 @@ class PlanningPool:
             return await self._run_isolated(fn, args, limit)
         except TimeoutError:
             future.cancel()
+            logger.error(
+                "planning worker overran its hard limit and was killed",
+                extra={"limit_s": limit, "grace_s": self.hang_grace_s, "reason": "hung"},
+            )
             self._restart(generation)
             raise WorkerFailed(
                 f"the planning worker did not answer within {limit:g} s (+ grace) and was "
