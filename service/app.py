@@ -130,13 +130,17 @@ def create_app(settings: Settings | None = None) -> ProuteApp:
         value = getattr(app.state, "settings", None)
         return (value or resolve_settings(app)).max_body_bytes
 
+    def body_timeout() -> float:
+        value = getattr(app.state, "settings", None)
+        return (value or resolve_settings(app)).body_timeout_s
+
     install_error_handlers(app)
     app.include_router(plans.router)
     app.include_router(track.router)
     app.include_router(viewer.router)
     # Outermost last: the request id wraps everything, including 413s. The lean /track
     # path sits in front of all of it and does their work itself (ProuteApp, LeanTrack).
-    app.add_middleware(BodyLimitMiddleware, limit=body_limit)
+    app.add_middleware(BodyLimitMiddleware, limit=body_limit, timeout=body_timeout)
     app.add_middleware(RequestIdMiddleware)
     app.lean = track.LeanTrack(app, app._stack, body_limit)
 

@@ -136,9 +136,22 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
     from service.logs import uvicorn_log_config
     from service.settings import get_settings
+    from service.workers import drain_all
+
+    class DrainingServer(uvicorn.Server):
+        """uvicorn that drains planning on SIGTERM/SIGINT (service.workers.drain_all).
+
+        Waiting plans are answered 503 ``shutting_down`` with ``Retry-After`` at once,
+        while uvicorn stops accepting connections and finishes the other requests
+        within ``PROUTE_SHUTDOWN_GRACE_S``.
+        """
+
+        def handle_exit(self, sig: int, frame: Any) -> None:
+            super().handle_exit(sig, frame)
+            drain_all()
 
     settings = get_settings()
-    uvicorn.run(
+    config = uvicorn.Config(
         "service.app:create_app",
         factory=True,
         host=args.host,
@@ -148,8 +161,14 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         log_config=uvicorn_log_config(settings.log_level),
         access_log=False,  # service.logs writes one JSON line per request instead
         server_header=False,
-        timeout_graceful_shutdown=10,
+        # slowloris: idle keep-alive connections close after keep_alive_s; bodies that
+        # stall are cut by service.middleware after body_timeout_s; uvicorn has no
+        # header-read timeout, so docs/deployment.md puts a reverse proxy in front
+        timeout_keep_alive=settings.keep_alive_s,
+        limit_concurrency=settings.max_connections,
+        timeout_graceful_shutdown=settings.shutdown_grace_s,
     )
+    DrainingServer(config).run()
     return EXIT_OK
 
 

@@ -37,6 +37,7 @@ __all__ = [
     "PlanNotFound",
     "QueueFull",
     "ServiceError",
+    "ShuttingDown",
     "TooManyVertices",
     "WorkerFailed",
     "error_body",
@@ -79,6 +80,17 @@ class QueueFull(ServiceError):
     """Every worker is busy and the planning queue is full."""
 
     default_code = "queue_full"
+    status_code = 503
+
+    def __init__(self, message: str, *, retry_after_s: int, **details: Any) -> None:
+        super().__init__(message, retry_after_s=retry_after_s, **details)
+        self.headers = {"Retry-After": str(retry_after_s)}
+
+
+class ShuttingDown(ServiceError):
+    """The server is stopping (SIGTERM): retry on another replica or after the restart."""
+
+    default_code = "shutting_down"
     status_code = 503
 
     def __init__(self, message: str, *, retry_after_s: int, **details: Any) -> None:

@@ -5,11 +5,17 @@ anything is read, and one within it is passed through untouched (the HTTP server
 the body by it, so no more bytes can arrive); a body without one (chunked) is counted
 while it streams and refused as soon as it passes the limit. The app's own response to a
 cut-off body is discarded.
+
+A body that stalls (slowloris, a dead uplink) is cut after ``timeout()`` seconds from
+the first read with 408 ``body_timeout`` and the connection closed (issue 17): uvicorn
+only times out idle keep-alive connections, not a request whose body never completes.
 """
 
 from __future__ import annotations
 
+import asyncio
 import json
+import time
 from collections.abc import Callable
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -19,6 +25,10 @@ __all__ = ["BodyLimitMiddleware"]
 
 class _Exceeded(Exception):
     """Raised from ``receive`` once the body passes the limit."""
+
+
+class _Stalled(Exception):
+    """Raised from ``receive`` when the body did not arrive in time."""
 
 
 class BodyLimitMiddleware:
@@ -31,26 +41,44 @@ class BodyLimitMiddleware:
     limit
         Returns the current limit in bytes (read per request, so settings can be
         resolved after the app is built).
+    timeout
+        Returns the seconds a body may take to arrive (None: no limit).
     """
 
-    def __init__(self, app: ASGIApp, limit: Callable[[], int]) -> None:
+    def __init__(
+        self,
+        app: ASGIApp,
+        limit: Callable[[], int],
+        timeout: Callable[[], float | None] = lambda: None,
+    ) -> None:
         self.app = app
         self.limit = limit
+        self.timeout = timeout
 
     @staticmethod
-    async def _reject(send: Send, limit: int, received: int | None) -> None:
-        detail = {
-            "code": "body_too_large",
-            "message": f"the request body exceeds the limit of {limit} bytes",
-            "limit": limit,
-        }
+    async def _reject(
+        send: Send, limit: int, received: int | None, *, timeout_s: float | None = None
+    ) -> None:
+        detail: dict[str, object]
+        if timeout_s is not None:
+            detail = {
+                "code": "body_timeout",
+                "message": f"the request body did not arrive within {timeout_s:g} s",
+                "timeout_s": timeout_s,
+            }
+        else:
+            detail = {
+                "code": "body_too_large",
+                "message": f"the request body exceeds the limit of {limit} bytes",
+                "limit": limit,
+            }
         if received is not None:
             detail["received"] = received
         body = json.dumps({"detail": detail}).encode()
         await send(
             {
                 "type": "http.response.start",
-                "status": 413,
+                "status": 413 if timeout_s is None else 408,
                 "headers": [
                     (b"content-type", b"application/json"),
                     (b"content-length", str(len(body)).encode()),
@@ -78,7 +106,8 @@ class BodyLimitMiddleware:
                     return
             elif name == b"transfer-encoding":
                 chunked = True
-        if declared is not None and declared >= 0 and not chunked:
+        timeout = self.timeout()
+        if declared is not None and declared >= 0 and not chunked and timeout is None:
             # The server frames the body by its Content-Length: no more than the declared
             # (and accepted) bytes can arrive, so nothing needs counting (the hot path).
             await self.app(scope, receive, send)
@@ -86,23 +115,36 @@ class BodyLimitMiddleware:
 
         received = 0
         exceeded = False
+        stalled = False
         started = False
+        deadline: float | None = None
+        complete = False
 
         async def limited_receive() -> Message:
-            nonlocal received, exceeded
-            if exceeded:
+            nonlocal received, exceeded, stalled, deadline, complete
+            if exceeded or stalled:
                 raise _Exceeded
-            message = await receive()
+            if timeout is None or complete:
+                message = await receive()  # (after the body: waiting for a disconnect)
+            else:
+                if deadline is None:
+                    deadline = time.monotonic() + timeout
+                try:
+                    message = await asyncio.wait_for(receive(), deadline - time.monotonic())
+                except TimeoutError:
+                    stalled = True
+                    raise _Stalled from None
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
                 if received > limit:
                     exceeded = True
                     raise _Exceeded
+                complete = not message.get("more_body", False)
             return message
 
         async def guarded_send(message: Message) -> None:
             nonlocal started
-            if exceeded:
+            if exceeded or stalled:
                 return  # the app answered a truncated body (e.g. FastAPI's 400): drop it
             if message["type"] == "http.response.start":
                 started = True
@@ -110,7 +152,9 @@ class BodyLimitMiddleware:
 
         try:
             await self.app(scope, limited_receive, guarded_send)
-        except _Exceeded:
+        except (_Exceeded, _Stalled):
             pass
         if exceeded and not started:
             await self._reject(send, limit, received)
+        elif stalled and not started:
+            await self._reject(send, limit, received, timeout_s=timeout)

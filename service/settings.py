@@ -50,6 +50,18 @@ class Settings(BaseSettings):
     state_secret
         HMAC key for tracking states. Unset: a random key created once and kept in the
         plan store, so restarts and replicas sharing the store accept each other's states.
+    keep_alive_s
+        Seconds an idle keep-alive connection stays open (uvicorn's
+        ``timeout_keep_alive``).
+    body_timeout_s
+        Seconds a request body may take to arrive, from the first read (408 beyond):
+        a stalled upload does not hold a connection and a worker slot for minutes.
+    max_connections
+        Concurrent connections and requests uvicorn serves before answering 503
+        (``limit_concurrency``), so idle or slow clients cannot exhaust memory.
+    shutdown_grace_s
+        Seconds uvicorn lets in-flight requests finish after SIGTERM; waiting plans are
+        answered 503 ``shutting_down`` at once (``service.workers.drain_all``).
     log_level
         ``DEBUG``, ``INFO``, ``WARNING`` or ``ERROR``.
     event_loop
@@ -77,6 +89,10 @@ class Settings(BaseSettings):
     retry_after_s: int = Field(default=5, ge=1, le=3600)
     worker_nice: int = Field(default=19, ge=0, le=19)
     track_cache_size: int = Field(default=128, ge=1, le=100_000)
+    keep_alive_s: int = Field(default=5, ge=1, le=3600)
+    body_timeout_s: float = Field(default=30.0, gt=0, le=3600)
+    max_connections: int = Field(default=1000, ge=1, le=1_000_000)
+    shutdown_grace_s: int = Field(default=10, ge=0, le=3600)
     state_secret: SecretStr | None = None
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
     event_loop: Literal["uvloop", "asyncio"] = "uvloop"

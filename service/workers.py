@@ -18,6 +18,11 @@
   (``multiprocessing.forkserver``), so kill -9 of the server takes the fork server, then
   every worker and its in-flight plan, with it; the resource tracker exits when the last
   holder of its pipe is gone.
+- Drain on SIGTERM (issue 17): ``proute serve`` calls :func:`drain_all` when the signal
+  arrives; every plan waiting in a pool is answered at once with 503 ``shutting_down`` and
+  ``Retry-After`` (the client retries on another replica or after the restart), instead of
+  an empty reply when uvicorn's graceful-shutdown timeout cancels the request. New plans
+  during the drain get the same 503; the workers are stopped at the end of the lifespan.
 """
 
 from __future__ import annotations
@@ -30,14 +35,15 @@ import multiprocessing
 import os
 import signal
 import sys
+import weakref
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from service.errors import QueueFull, WorkerFailed
+from service.errors import QueueFull, ShuttingDown, WorkerFailed
 
-__all__ = ["PlanningPool"]
+__all__ = ["PlanningPool", "drain_all"]
 
 logger = logging.getLogger("proute.workers")
 
@@ -98,6 +104,20 @@ def _worker_start(nice: int) -> None:
     worker_init(nice)
 
 
+#: Every open pool of this process (drain_all reaches them from a signal handler).
+_POOLS: weakref.WeakSet[PlanningPool] = weakref.WeakSet()
+
+
+def drain_all() -> None:
+    """Answer every waiting plan of every pool with 503 ``shutting_down`` (SIGTERM).
+
+    Safe to call from a signal handler or another thread: the events are set on each
+    pool's own event loop.
+    """
+    for pool in list(_POOLS):
+        pool.drain()
+
+
 def _context() -> multiprocessing.context.BaseContext:
     if "forkserver" in multiprocessing.get_all_start_methods():
         ctx = multiprocessing.get_context("forkserver")
@@ -143,6 +163,23 @@ class PlanningPool:
         self._admitted = 0
         self._isolated = asyncio.Semaphore(workers)
         self._closed = False
+        self._draining = asyncio.Event()
+        self._loop: asyncio.AbstractEventLoop | None = None
+        _POOLS.add(self)
+
+    def drain(self) -> None:
+        """Stop admitting plans and answer the waiting ones with 503 (thread-safe)."""
+        loop = self._loop
+        if loop is None or loop.is_closed():
+            self._draining.set()
+            return
+        loop.call_soon_threadsafe(self._draining.set)
+
+    def _shutting_down(self) -> ShuttingDown:
+        return ShuttingDown(
+            "the server is shutting down; retry on another replica or after the restart",
+            retry_after_s=self.retry_after_s,
+        )
 
     def _new_executor(self, workers: int) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(
@@ -203,6 +240,9 @@ class PlanningPool:
         WorkerFailed
             When the job's worker died or hung.
         """
+        if self._draining.is_set():
+            raise self._shutting_down()
+        self._loop = asyncio.get_running_loop()
         if self._admitted >= self.capacity:
             raise QueueFull(
                 f"all {self.workers} planning workers are busy and the queue "
@@ -238,9 +278,10 @@ class PlanningPool:
         # The wait covers queueing too: a job may wait for every job ahead of it.
         queue_factor = 1 + self._admitted / self.workers
         try:
-            return await asyncio.wait_for(
+            return await self._unless_draining(
                 asyncio.shield(asyncio.wrap_future(future, loop=loop)),
                 limit * queue_factor + self.hang_grace_s,
+                future,
             )
         except BrokenProcessPool:
             self._restart(generation)
@@ -257,6 +298,25 @@ class PlanningPool:
                 "restarted",
                 reason="hung",
             ) from None
+
+    async def _unless_draining(
+        self, job: asyncio.Future[Any], timeout: float, future: Future[Any]
+    ) -> Any:
+        """``await asyncio.wait_for(job, timeout)``, or ShuttingDown as soon as draining."""
+        drained = asyncio.ensure_future(self._draining.wait())
+        try:
+            done, _ = await asyncio.wait(
+                {job, drained}, timeout=timeout, return_when=asyncio.FIRST_COMPLETED
+            )
+        finally:
+            drained.cancel()
+        if job in done:
+            return job.result()
+        if drained in done:
+            future.cancel()
+            raise self._shutting_down()
+        job.cancel()
+        raise TimeoutError
 
     async def _run_isolated(
         self, fn: Callable[..., Any], args: tuple[Any, ...], limit: float
