@@ -36,6 +36,7 @@ __all__ = [
     "NotImplementedYet",
     "PlanNotFound",
     "QueueFull",
+    "RetryLater",
     "ServiceError",
     "ShuttingDown",
     "TooManyVertices",
@@ -76,26 +77,26 @@ class BodyTooLarge(ServiceError):
     status_code = 413
 
 
-class QueueFull(ServiceError):
+class RetryLater(ServiceError):
+    """A 503 with ``Retry-After``: the request was fine, the server cannot take it now."""
+
+    status_code = 503
+
+    def __init__(self, message: str, *, retry_after_s: int, **details: Any) -> None:
+        super().__init__(message, retry_after_s=retry_after_s, **details)
+        self.headers = {"Retry-After": str(retry_after_s)}
+
+
+class QueueFull(RetryLater):
     """Every worker is busy and the planning queue is full."""
 
     default_code = "queue_full"
-    status_code = 503
-
-    def __init__(self, message: str, *, retry_after_s: int, **details: Any) -> None:
-        super().__init__(message, retry_after_s=retry_after_s, **details)
-        self.headers = {"Retry-After": str(retry_after_s)}
 
 
-class ShuttingDown(ServiceError):
+class ShuttingDown(RetryLater):
     """The server is stopping (SIGTERM): retry on another replica or after the restart."""
 
     default_code = "shutting_down"
-    status_code = 503
-
-    def __init__(self, message: str, *, retry_after_s: int, **details: Any) -> None:
-        super().__init__(message, retry_after_s=retry_after_s, **details)
-        self.headers = {"Retry-After": str(retry_after_s)}
 
 
 class WorkerFailed(ServiceError):
