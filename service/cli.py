@@ -42,7 +42,7 @@ def load_polygon(data: Any) -> Any:
     """The polygon of a POLYGON.json document, in a form POST /plan accepts.
 
     Accepts a list of ``[x, y]`` points, a GeoJSON Polygon, a GeoJSON Feature whose
-    geometry is a Polygon, or the shared polygons format ``{"vertices": [...], "holes":
+    geometry is a Polygon, a FeatureCollection of one such Feature, or the shared polygons format ``{"vertices": [...], "holes":
     [...]}`` (holes become GeoJSON holes, which the planner refuses clearly).
 
     Raises
@@ -59,6 +59,8 @@ def load_polygon(data: Any) -> Any:
         if not isinstance(geometry, dict) or geometry.get("type") != "Polygon":
             raise InputError("the GeoJSON Feature's geometry must be a Polygon")
         return geometry
+    if data.get("type") == "FeatureCollection":
+        return data  # POST /plan's schema takes a collection of exactly one Feature
     if data.get("type") == "Polygon":
         return {"type": "Polygon", "coordinates": data.get("coordinates")}
     if "vertices" in data:
@@ -70,6 +72,13 @@ def load_polygon(data: Any) -> Any:
         "POLYGON.json must be a list of points, a GeoJSON Polygon or Feature, "
         'or an object with "vertices"'
     )
+
+
+def read_input(path: str) -> str:
+    """The text of ``path``, or of standard input for ``-`` (both sub-commands take it)."""
+    if path == "-":
+        return sys.stdin.read()
+    return Path(path).read_text()
 
 
 def _progress(stop: threading.Event, n: int) -> None:
@@ -89,7 +98,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from service.schemas import PlanRequest
 
     try:
-        data = json.loads(Path(args.polygon).read_text())
+        data = json.loads(read_input(args.polygon))
         body: dict[str, Any] = {"polygon": load_polygon(data)}
         if args.seed is not None:
             body["seed"] = args.seed
@@ -174,7 +183,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
 def _add_plan(subparsers: Any) -> None:
     p = subparsers.add_parser("plan", help="plan a p-route and print the plan document")
-    p.add_argument("polygon", metavar="POLYGON.json")
+    p.add_argument("polygon", metavar="POLYGON.json", help="the polygon file, - for standard input")
     p.add_argument("--seed", type=int, default=None, help="random seed (recorded in the plan)")
     p.add_argument("--no-refine", action="store_true", help="skip the CasADi refinement")
     p.add_argument("--svg", metavar="OUT.svg", default=None, help="also write an SVG picture")
@@ -194,7 +203,10 @@ COMMANDS: list[Callable[[Any], None]] = [_add_plan, _add_serve, add_simulate_com
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser with every sub-command of :data:`COMMANDS`."""
+    from proute import __version__
+
     parser = argparse.ArgumentParser(prog="proute", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"proute {__version__}")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in COMMANDS:
         add(subparsers)

@@ -4,6 +4,10 @@ Prints the metrics of :func:`proute.simulate.simulate` as JSON on standard outpu
 ``--svg OUT.svg`` also writes the two trajectories and the first loss. Exit status: 0 on
 success, 2 for invalid input (message on standard error).
 
+A plan whose v' is unbounded certifies no guard speed; simulating it at "v'" let the
+guard move without a speed limit and report 100 % line of sight, which is not a tracking
+result. Such a plan is refused unless ``--guard-speed`` is given (issue 17).
+
 Hook it into :data:`service.cli.COMMANDS` with ``add_simulate_command``.
 """
 
@@ -25,9 +29,18 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from proute.errors import ProuteError
     from proute.simulate import simulate, simulation_svg
     from proute.tracking import TrackingContext
+    from service.cli import read_input
 
     try:
-        doc = json.loads(Path(args.plan).read_text())
+        doc = json.loads(read_input(args.plan))
+        speeds = doc.get("speeds") or {}
+        if args.guard_speed is None and args.guard == "paper" and not speeds.get("bounded", True):
+            sys.stderr.write(
+                "proute simulate: the plan's v' is unbounded (no guard speed is certified: "
+                f"{speeds.get('unbounded_reason', 'see speeds.pairs')}); give --guard-speed V "
+                "to simulate a guard of speed V anyway\n"
+            )
+            return EXIT_INVALID
         ctx = TrackingContext.from_document(doc)
         script = json.loads(Path(args.script).read_text()) if args.script else None
         guard_speed = args.guard_speed
@@ -61,11 +74,18 @@ def add_simulate_command(subparsers: Any) -> None:
     from proute.simulate import STRATEGIES
 
     p = subparsers.add_parser("simulate", help="simulate an intruder against a plan's guard")
-    p.add_argument("plan", metavar="PLAN.json", help="a plan document (proute plan's output)")
+    p.add_argument(
+        "plan", metavar="PLAN.json", help="a plan document (proute plan's output), - for stdin"
+    )
     p.add_argument("--intruder", required=True, choices=STRATEGIES, help="intruder strategy")
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--dt", type=float, default=0.05)
-    p.add_argument("--guard-speed", type=float, default=None, help="v_g (default: v')")
+    p.add_argument(
+        "--guard-speed",
+        type=float,
+        default=None,
+        help="v_g (default: v'; required when v' is unbounded)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rule", choices=("paper", "urgent"), default=None)
     p.add_argument(
