@@ -42,8 +42,9 @@ def load_polygon(data: Any) -> Any:
     """The polygon of a POLYGON.json document, in a form POST /plan accepts.
 
     Accepts a list of ``[x, y]`` points, a GeoJSON Polygon, a GeoJSON Feature whose
-    geometry is a Polygon, a FeatureCollection of one such Feature, or the shared polygons format ``{"vertices": [...], "holes":
-    [...]}`` (holes become GeoJSON holes, which the planner refuses clearly).
+    geometry is a Polygon, a FeatureCollection of one such Feature, or the shared polygons
+    format ``{"vertices": [...], "holes": [...]}`` (holes become GeoJSON holes, which the
+    planner refuses clearly).
 
     Raises
     ------

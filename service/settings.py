@@ -62,6 +62,9 @@ class Settings(BaseSettings):
     shutdown_grace_s
         Seconds uvicorn lets in-flight requests finish after SIGTERM; waiting plans are
         answered 503 ``shutting_down`` at once (``service.workers.drain_all``).
+    state_max_age_s
+        Tracking states issued longer ago are refused (422 ``state_expired``); every
+        /track answer carries a fresh one (service/state.py).
     log_level
         ``DEBUG``, ``INFO``, ``WARNING`` or ``ERROR``.
     event_loop
@@ -94,6 +97,7 @@ class Settings(BaseSettings):
     max_connections: int = Field(default=1000, ge=1, le=1_000_000)
     shutdown_grace_s: int = Field(default=10, ge=0, le=3600)
     state_secret: SecretStr | None = None
+    state_max_age_s: float = Field(default=3600.0, gt=0, le=30 * 86_400)
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
     event_loop: Literal["uvloop", "asyncio"] = "uvloop"
 
