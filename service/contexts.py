@@ -18,7 +18,61 @@ from starlette.concurrency import run_in_threadpool
 from service.errors import PlanNotFound
 from service.store import PlanStore
 
-__all__ = ["CachedPlan", "ContextCache", "build_game_grid"]
+__all__ = ["CachedPlan", "ContextCache", "approx_bytes", "build_game_grid"]
+
+#: Objects :func:`approx_bytes` visits at most (its loop's bound).
+MAX_SIZED_OBJECTS = 5_000_000
+
+
+def approx_bytes(root: Any, *, max_objects: int = MAX_SIZED_OBJECTS) -> int:
+    """Memory held by ``root`` and everything it references, shared objects counted once.
+
+    ``sys.getsizeof`` of each object reached through containers, ``__dict__`` and
+    ``__slots__``, plus ``nbytes`` of numpy arrays that own their data (a view counts its
+    base once). Modules, classes and functions are not followed (they are shared by
+    every plan). Stops after ``max_objects`` objects (then an underestimate).
+    """
+    import sys
+    import types
+
+    import numpy as np
+
+    seen: set[int] = set()
+    stack = [root]
+    total = 0
+    skip = (type, types.ModuleType, types.FunctionType, types.BuiltinFunctionType)
+    while stack and len(seen) < max_objects:
+        obj = stack.pop()
+        if id(obj) in seen or isinstance(obj, skip):
+            continue
+        seen.add(id(obj))
+        if isinstance(obj, np.ndarray):
+            base = obj
+            while isinstance(base.base, np.ndarray):
+                base = base.base
+            if base is obj:
+                total += sys.getsizeof(obj) if obj.flags.owndata else obj.nbytes
+            else:
+                stack.append(base)
+                total += 112  # the view's header
+            if obj.dtype == object:
+                stack.extend(obj.ravel().tolist())
+            continue
+        total += sys.getsizeof(obj)
+        if isinstance(obj, dict):
+            stack.extend(obj.keys())
+            stack.extend(obj.values())
+        elif isinstance(obj, (list, tuple, set, frozenset)):
+            stack.extend(obj)
+        else:
+            attrs = getattr(obj, "__dict__", None)
+            if attrs is not None:
+                stack.append(attrs)
+            for name in getattr(type(obj), "__slots__", ()):
+                value = getattr(obj, name, None)
+                if value is not None:
+                    stack.append(value)
+    return total
 
 
 @dataclass(frozen=True)

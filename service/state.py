@@ -53,6 +53,11 @@ def _unb64(data: bytes) -> bytes:
     return base64.urlsafe_b64decode(data + b"=" * (-len(data) % 4))
 
 
+def _now() -> float:
+    """The issue clock (a module function, so that a test can freeze it)."""
+    return time.time()
+
+
 class StateSigner:
     """Sign and verify tracking states for one key.
 
@@ -63,7 +68,7 @@ class StateSigner:
     max_age_s
         States issued longer ago than this are refused (``state_expired``).
     clock
-        Seconds since the epoch (``time.time``; tests pass their own).
+        Seconds since the epoch (default: :func:`_now`, ``time.time``).
     """
 
     def __init__(
@@ -71,7 +76,7 @@ class StateSigner:
         key: bytes,
         *,
         max_age_s: float = DEFAULT_MAX_AGE_S,
-        clock: Callable[[], float] = time.time,
+        clock: Callable[[], float] | None = None,
     ) -> None:
         if len(key) < 16:
             raise ValueError("the state-signing key must have at least 16 bytes")
@@ -79,7 +84,7 @@ class StateSigner:
             raise ValueError(f"max_age_s must be positive, got {max_age_s}")
         self._key = key
         self.max_age_s = float(max_age_s)
-        self._clock = clock
+        self._clock = clock if clock is not None else lambda: _now()
 
     def _mac(self, payload: bytes) -> bytes:
         """The base64url (unpadded) HMAC-SHA256 of ``payload`` (one-shot ``hmac.digest``)."""

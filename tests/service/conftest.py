@@ -25,3 +25,17 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
 def client(live_server: LiveServer) -> Iterator[httpx.Client]:
     with live_server.client() as c:
         yield c
+
+
+@pytest.fixture
+def frozen_state_clock(monkeypatch: pytest.MonkeyPatch) -> float:
+    """Freeze the tracking states' issue time (service.state) of in-process apps.
+
+    Two answers to the same /track step then carry the same signed state, so tests can
+    compare them byte for byte across a second boundary.
+    """
+    import service.state
+
+    frozen = 1_800_000_000.0
+    monkeypatch.setattr(service.state, "_now", lambda: frozen)
+    return frozen

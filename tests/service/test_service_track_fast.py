@@ -22,7 +22,7 @@ from service.routers.track import LeanTrack
 _PLANS = Path(__file__).parents[1] / "data" / "tracking_losses.json"
 
 
-def test_lean_middleware_headers_equal_the_framework_handler() -> None:
+def test_lean_middleware_headers_equal_the_framework_handler(frozen_state_clock: float) -> None:
     async def scenario() -> None:
         async with asgi_client() as c:
             created = await c.post("/plan", json={"polygon": L_SHAPE, "seed": 1})

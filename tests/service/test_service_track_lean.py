@@ -61,7 +61,9 @@ def _bodies(plan_id: str, state: dict[str, Any], other_plan: str) -> list[tuple[
     ]
 
 
-def test_lean_path_answers_like_fastapi_handler(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_lean_path_answers_like_fastapi_handler(
+    monkeypatch: pytest.MonkeyPatch, frozen_state_clock: float
+) -> None:
     lean_answers = []
 
     def counting_to_json(value: Any, **kwargs: Any) -> bytes:
