@@ -96,7 +96,9 @@ def create_app(settings: Settings | None = None) -> ProuteApp:
         )
         app.state.store = store
         app.state.pool = pool
-        app.state.cache = ContextCache(store, resolved.track_cache_size)
+        app.state.cache = ContextCache(
+            store, resolved.track_cache_size, max_bytes=resolved.track_cache_bytes
+        )
         app.state.signer = StateSigner(
             _signing_key(resolved, store), max_age_s=resolved.state_max_age_s
         )

@@ -3,6 +3,13 @@
 /track must never wait behind planning: the context is built in a thread (not in the
 event loop, not in the planning pool) from the stored document, and concurrent misses on
 the same plan share one build.
+
+The cache is bounded by entries (``PROUTE_TRACK_CACHE_SIZE``) and by bytes
+(``PROUTE_TRACK_CACHE_BYTES``, issue 17): one 400-vertex comb's context held hundreds of
+megabytes, so a count alone did not bound memory. Each entry's size is measured once, in
+the build thread, by :func:`approx_bytes` (within 10 % of tracemalloc on a 100-vertex
+comb: 4.3 MB estimated, 4.7 MB traced; 0.37 s at load 12 on 2 cores). The newest entry
+is always kept, even when it alone is over the limit.
 """
 
 from __future__ import annotations
@@ -100,22 +107,42 @@ class ContextCache:
         Where documents are read on a miss.
     size
         Plans kept.
+    max_bytes
+        Memory the kept plans may hold (:func:`approx_bytes`); None: no byte limit.
     """
 
-    def __init__(self, store: PlanStore, size: int) -> None:
+    def __init__(self, store: PlanStore, size: int, max_bytes: int | None = None) -> None:
         self.store = store
         self.size = size
+        self.max_bytes = max_bytes
         self._entries: OrderedDict[str, CachedPlan] = OrderedDict()
+        self._bytes: dict[str, int] = {}
         self._building: dict[tuple[str, bool], asyncio.Future[CachedPlan]] = {}
         # issue 8: game grids per plan, game policies per (plan, guard_speed, dt)
         self._game: OrderedDict[tuple[Any, ...], Any] = OrderedDict()
         self._game_building: dict[tuple[Any, ...], asyncio.Future[Any]] = {}
 
-    def _remember(self, plan_id: str, entry: CachedPlan) -> None:
+    @property
+    def bytes_held(self) -> int:
+        """Measured bytes of the kept entries."""
+        return sum(self._bytes.values())
+
+    def _remember(self, plan_id: str, entry: CachedPlan, nbytes: int = 0) -> None:
         self._entries[plan_id] = entry
         self._entries.move_to_end(plan_id)
-        while len(self._entries) > self.size:
-            self._entries.popitem(last=False)
+        self._bytes[plan_id] = nbytes
+        while len(self._entries) > 1 and (
+            len(self._entries) > self.size
+            or (self.max_bytes is not None and self.bytes_held > self.max_bytes)
+        ):
+            evicted, _ = self._entries.popitem(last=False)
+            self._bytes.pop(evicted, None)
+
+    def _build_sized(
+        self, plan_id: str, entry: CachedPlan | None, with_context: bool
+    ) -> tuple[CachedPlan, int]:
+        built = self._build(plan_id, entry, with_context)
+        return built, approx_bytes(built) if self.max_bytes is not None else 0
 
     def _build(self, plan_id: str, entry: CachedPlan | None, with_context: bool) -> CachedPlan:
         if entry is None:
@@ -150,14 +177,14 @@ class ContextCache:
         future: asyncio.Future[CachedPlan] = asyncio.get_running_loop().create_future()
         self._building[key] = future
         try:
-            built = await run_in_threadpool(self._build, plan_id, entry, with_context)
+            built, nbytes = await run_in_threadpool(self._build_sized, plan_id, entry, with_context)
         except BaseException as exc:
             future.set_exception(exc)
             future.exception()  # retrieved: no "never retrieved" warning without waiters
             raise
         else:
             future.set_result(built)
-            self._remember(plan_id, built)
+            self._remember(plan_id, built, nbytes)
             return built
         finally:
             del self._building[key]

@@ -47,6 +47,9 @@ class Settings(BaseSettings):
         rose 3.5-3.7x over idle at 19 against 4.2-4.4x at 10, tests/service).
     track_cache_size
         Plans whose tracking precomputation is kept in memory (LRU).
+    track_cache_bytes
+        Memory those plans may hold together (LRU by bytes, measured per entry by
+        ``service.contexts.approx_bytes``); default 512 MiB.
     state_secret
         HMAC key for tracking states. Unset: a random key created once and kept in the
         plan store, so restarts and replicas sharing the store accept each other's states.
@@ -92,6 +95,7 @@ class Settings(BaseSettings):
     retry_after_s: int = Field(default=5, ge=1, le=3600)
     worker_nice: int = Field(default=19, ge=0, le=19)
     track_cache_size: int = Field(default=128, ge=1, le=100_000)
+    track_cache_bytes: int = Field(default=512 * 1024 * 1024, ge=1024 * 1024, le=2**40)
     keep_alive_s: int = Field(default=5, ge=1, le=3600)
     body_timeout_s: float = Field(default=30.0, gt=0, le=3600)
     max_connections: int = Field(default=1000, ge=1, le=1_000_000)
