@@ -111,18 +111,49 @@ def request_id(scope: Scope) -> str:
     return uuid.uuid4().hex
 
 
-def log_access(scope: Scope, status: int, start: float) -> None:
-    """The access log line of a request that started at ``perf_counter() == start``."""
+def log_access(
+    scope: Scope,
+    status: int,
+    start: float,
+    *,
+    code: str | None = None,
+    plan_id: str | None = None,
+) -> None:
+    """The access log line of a request that started at ``perf_counter() == start``.
+
+    ``code`` is the error body's ``detail.code`` and ``plan_id`` the plan concerned (from
+    the path, the 201's ``Location`` or the error detail), each logged when known.
+    """
     if access_logger.isEnabledFor(logging.INFO):
-        access_logger.info(
-            "request",
-            extra={
-                "method": scope.get("method"),
-                "path": scope.get("path"),
-                "status": status,
-                "duration_ms": round(1000 * (time.perf_counter() - start), 3),
-            },
-        )
+        extra: dict[str, Any] = {
+            "method": scope.get("method"),
+            "path": scope.get("path"),
+            "status": status,
+            "duration_ms": round(1000 * (time.perf_counter() - start), 3),
+        }
+        if code is not None:
+            extra["code"] = code
+        if plan_id is not None:
+            extra["plan_id"] = plan_id
+        access_logger.info("request", extra=extra)
+
+
+_PLAN_PATH = re.compile(r"^/plans/([A-Za-z0-9_-]{1,64})")
+
+
+def _error_fields(body: bytes) -> tuple[str | None, str | None]:
+    """``(detail.code, detail.plan_id)`` of a JSON error body, Nones when absent."""
+    try:
+        detail = json.loads(body).get("detail")
+    except (ValueError, AttributeError):
+        return None, None
+    if not isinstance(detail, dict):
+        return None, None
+    code, plan_id = detail.get("code"), detail.get("plan_id")
+    return (
+        code if isinstance(code, str) else None,
+        plan_id if isinstance(plan_id, str) else None,
+    )
 
 
 def set_request_id(rid: str) -> contextvars.Token[str | None]:
@@ -154,18 +185,30 @@ class RequestIdMiddleware:
         token = _request_id.set(rid)
         start = time.perf_counter()
         status = 0
+        code: str | None = None
+        match = _PLAN_PATH.match(scope.get("path", ""))
+        plan_id: str | None = match[1] if match else None
+        first_body = True
 
         async def send_with_id(message: Message) -> None:
-            nonlocal status
+            nonlocal status, code, plan_id, first_body
             if message["type"] == "http.response.start":
                 status = message["status"]
                 headers = list(message.get("headers", ()))
+                for name, value in headers:
+                    if name == b"location" and value.startswith(b"/plans/"):
+                        plan_id = value[len(b"/plans/") :].decode("latin-1")
                 headers.append((b"x-request-id", rid.encode("latin-1")))
                 message = {**message, "headers": headers}
+            elif message["type"] == "http.response.body" and first_body:
+                first_body = False
+                if status >= 400 and len(message.get("body", b"")) <= 65536:
+                    code, error_plan = _error_fields(message.get("body", b""))
+                    plan_id = plan_id or error_plan
             await send(message)
 
         try:
             await self.app(scope, receive, send_with_id)
         finally:
-            log_access(scope, status, start)
+            log_access(scope, status, start, code=code, plan_id=plan_id)
             _request_id.reset(token)
