@@ -386,3 +386,24 @@ def test_redoc_renders_offline(browser_context: Any, live_server: LiveServer) ->
     # ReDoc's bundle hard-codes its "powered by" logo image on its CDN; it is blocked here
     # and the page renders without it (above). Nothing else may leave the machine.
     assert [u for u in blocked if not u.endswith("/redoc/logo-mini.svg")] == [], blocked
+
+
+def test_viewer_at_phone_width(page: Any, live_server: LiveServer) -> None:
+    """At 420 px the drawing is full width above the controls and the results read normally."""
+    page.set_viewport_size({"width": 420, "height": 860})
+    doc = _load_and_plan(page, live_server.base_url, "comb", refine=False)
+    page.wait_for_selector("#result:not([hidden])")
+    view = page.locator("#view").bounding_box()
+    sidebar = page.locator("#sidebar").bounding_box()
+    assert view is not None and sidebar is not None
+    assert view["width"] >= 380 and view["height"] >= 250, view  # the drawing is there
+    assert view["y"] < sidebar["y"], (view, sidebar)  # and above the controls
+    # nothing wider than the screen: no sideways scrolling
+    assert page.evaluate("document.documentElement.scrollWidth") <= 420
+    # the result text wraps in words, not one character per line
+    widths = page.eval_on_selector_all("#result dd", "els => els.map(e => e.clientWidth)")
+    assert widths and min(widths) >= 120, widths
+    assert float(page.inner_text("#v-prime")) == pytest.approx(doc["speeds"]["v_prime"], rel=1e-3)
+    assert page.locator("#layer-route line.route-edge").count() == len(doc["route"]["edges"])
+    page.screenshot(path=str(ARTIFACTS / "viewer-420px.png"), full_page=True)
+    assert page.console_log.errors == []
