@@ -1,22 +1,35 @@
 # Quick start: `make run` (set up and start the service), `make test` (set up and test).
+# Both install the hashed locks (tools/lock.sh makes them from pyproject.toml):
+# requirements.lock (proute[all]) for run, requirements-dev.lock (proute[dev]) for test.
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
+RUN_STAMP := $(VENV)/.installed-run
 STAMP := $(VENV)/.installed-dev
+# --no-deps: a lock is the complete closure; --require-hashes: nothing unpinned gets in
+PIP_LOCKED := $(BIN)/python -m pip install -q --require-hashes --no-deps
 
-.PHONY: run test lint bench install clean browser
+.PHONY: run test lint bench install clean browser lock
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 
-$(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install -q -e '.[dev]'
-	touch $(STAMP)
+$(RUN_STAMP): pyproject.toml requirements.lock | $(BIN)/python
+	$(PIP_LOCKED) -r requirements.lock
+	$(BIN)/python -m pip install -q --no-deps -e .
+	$(BIN)/python -m pip check
+	touch $(RUN_STAMP)
+
+$(STAMP): pyproject.toml requirements-dev.lock | $(BIN)/python
+	$(PIP_LOCKED) -r requirements-dev.lock
+	$(BIN)/python -m pip install -q --no-deps -e .
+	$(BIN)/python -m pip check
+	touch $(STAMP) $(RUN_STAMP)
 
 install: $(STAMP)
 
-run: $(STAMP)
+run: $(RUN_STAMP)
 	$(BIN)/proute serve
 
 lint: $(STAMP)
@@ -33,6 +46,12 @@ test: lint browser
 
 bench: $(STAMP)
 	@for f in bench/*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done
+
+# Regenerate both locks after changing dependencies in pyproject.toml (tests/test_packaging.py
+# fails until then).
+lock: $(STAMP)
+	$(BIN)/python -m pip install -q pip-tools
+	tools/lock.sh
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache .mypy_cache
