@@ -10,6 +10,9 @@ ARG BASE_IMAGE=python:3.11-slim
 FROM ${BASE_IMAGE}
 
 ARG VERSION=0.1.0
+# A CA bundle for pip at build time only (behind a TLS-intercepting proxy; the build
+# mounts it, tools/build-image.sh does so when the host has one). Unset: pip's default.
+ARG PIP_CERT
 LABEL org.opencontainers.image.title="proute" \
       org.opencontainers.image.description="p-routes: plan and track a guard's route that keeps line-of-sight with an intruder in a polygon" \
       org.opencontainers.image.version="${VERSION}" \

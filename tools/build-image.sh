@@ -20,21 +20,32 @@ trap 'rm -rf "$work"' EXIT
 
 # 1. the base: Debian's python3 is 3.11 on bookworm (the locks are compiled for 3.11).
 # The image is ours, so the PEP 668 marker that stops `pip install` outside a venv goes.
-mmdebstrap --variant=minbase \
-  --include=python3,python3-pip,python-is-python3,ca-certificates,passwd \
-  --customize-hook='rm -f "$1"/usr/lib/python3*/EXTERNALLY-MANAGED' \
-  --customize-hook='rm -rf "$1"/var/lib/apt/lists/* "$1"/var/cache/apt/*' \
-  "$SUITE" "$work/base.tar"
-ctr=$("${BUILDAH[@]}" from scratch)
-"${BUILDAH[@]}" add "$ctr" "$work/base.tar" /
-"${BUILDAH[@]}" config --env PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
-  --cmd /bin/sh "$ctr"
-"${BUILDAH[@]}" commit -q --rm "$ctr" "$BASE"
-echo "base: $BASE ($(date -u +%F), Debian $SUITE)"
+# Kept between runs (REBASE=1 makes it again).
+if [[ "${REBASE:-0}" == 1 ]] || ! "${BUILDAH[@]}" inspect --type image "$BASE" >/dev/null 2>&1; then
+  mmdebstrap --variant=minbase \
+    --include=python3,python3-pip,python-is-python3,ca-certificates,passwd \
+    --customize-hook='rm -f "$1"/usr/lib/python3*/EXTERNALLY-MANAGED' \
+    --customize-hook='rm -rf "$1"/var/lib/apt/lists/* "$1"/var/cache/apt/*' \
+    "$SUITE" "$work/base.tar"
+  ctr=$("${BUILDAH[@]}" from scratch)
+  "${BUILDAH[@]}" add "$ctr" "$work/base.tar" /
+  "${BUILDAH[@]}" config --env PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \
+    --cmd /bin/sh "$ctr"
+  "${BUILDAH[@]}" commit -q --rm "$ctr" "$BASE"
+  echo "base: $BASE ($(date -u +%F), Debian $SUITE)"
+fi
+
+# pip inside the build trusts what the host's pip trusts (a TLS-intercepting proxy's CA):
+# the bundle is mounted for the build only and never stored in the image
+HOST_CA=${HOST_CA:-${PIP_CERT:-/etc/ssl/certs/ca-certificates.crt}}
+CA_OPTS=()
+if [[ -n "$HOST_CA" && -f "$HOST_CA" ]]; then
+  CA_OPTS=(-v "$HOST_CA:/run/host-ca.crt:ro" --build-arg PIP_CERT=/run/host-ca.crt)
+fi
 
 # 2. the service image from the Dockerfile
 version=$(python3 -c 'import tomllib; print(tomllib.load(open("pyproject.toml","rb"))["project"]["version"])')
-"${BUILDAH[@]}" bud "${RUN_OPTS[@]}" --layers --build-arg "BASE_IMAGE=$BASE" \
+"${BUILDAH[@]}" bud "${RUN_OPTS[@]}" "${CA_OPTS[@]}" --layers --build-arg "BASE_IMAGE=$BASE" \
   --build-arg "VERSION=$version" -t "$TAG" .
 echo "image: $TAG"
 
