@@ -2,7 +2,8 @@
 # Build the service image without an image registry, the way it was first built (issue 17):
 #   1. a Debian base (python3.11, pip, ca-certificates) made by mmdebstrap from Debian's
 #      package mirror, imported into buildah's storage as localhost/proute-base:SUITE;
-#   2. the repository's Dockerfile on top of it (buildah bud);
+#   2. the repository's Dockerfile on top of it (buildah bud, docker format: OCI images
+#      drop the HEALTHCHECK);
 #   3. with --smoke, the image is started and must answer /healthz as uid 10001.
 # Needs root and `apt-get install buildah mmdebstrap`. Usage:
 #   tools/build-image.sh [--smoke]      env: TAG (proute:latest), SUITE (bookworm)
@@ -45,7 +46,7 @@ fi
 
 # 2. the service image from the Dockerfile
 version=$(python3 -c 'import tomllib; print(tomllib.load(open("pyproject.toml","rb"))["project"]["version"])')
-"${BUILDAH[@]}" bud "${RUN_OPTS[@]}" "${CA_OPTS[@]}" --layers --build-arg "BASE_IMAGE=$BASE" \
+"${BUILDAH[@]}" bud "${RUN_OPTS[@]}" "${CA_OPTS[@]}" --format docker --layers --build-arg "BASE_IMAGE=$BASE" \
   --build-arg "VERSION=$version" -t "$TAG" .
 echo "image: $TAG"
 
