@@ -22,7 +22,10 @@ SHARED_POLYGONS = REPO.parent / "shared" / "polygons"
 SQUARE = [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]
 L_SHAPE = [[0.0, 0.0], [10.0, 0.0], [10.0, 4.0], [4.0, 4.0], [4.0, 10.0], [0.0, 10.0]]
 
-READY_TIMEOUT_S = 60.0
+#: Seconds a fresh server may take to answer /readyz: a fresh clone compiles the numba
+#: kernels in the server and each worker on first start; at load 17-20 on 2 cores that
+#: took over 60 s (the e2e module, first in the suite, timed out; the image took 54 s).
+READY_TIMEOUT_S = 180.0
 
 
 def free_port() -> int:
