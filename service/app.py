@@ -20,6 +20,7 @@ from fastapi.responses import JSONResponse
 from starlette.concurrency import run_in_threadpool
 
 from proute import __version__
+from service.apidocs import install_api_docs
 from service.contexts import ContextCache
 from service.deps import resolve_settings
 from service.errors import install_error_handlers
@@ -98,8 +99,12 @@ def create_app(settings: Settings | None = None) -> ProuteApp:
         )
         app.state.store = store
         app.state.pool = pool
-        app.state.cache = ContextCache(store, resolved.track_cache_size)
-        app.state.signer = StateSigner(_signing_key(resolved, store))
+        app.state.cache = ContextCache(
+            store, resolved.track_cache_size, max_bytes=resolved.track_cache_bytes
+        )
+        app.state.signer = StateSigner(
+            _signing_key(resolved, store), max_age_s=resolved.state_max_age_s
+        )
         # progress and cancel files of the plans running in this process (jobs.LocalRun)
         app.state.workdir = tempfile.mkdtemp(prefix="proute-jobs-")
         runner = JobRunner(
@@ -137,13 +142,20 @@ def create_app(settings: Settings | None = None) -> ProuteApp:
         version=__version__,
         summary="p-routes: a guard's route keeping line-of-sight with an intruder in a polygon",
         lifespan=lifespan,
+        docs_url=None,  # /docs and /redoc without a CDN: service.apidocs
+        redoc_url=None,
     )
+    install_api_docs(app)
     if settings is not None:
         app.dependency_overrides[get_settings] = lambda: settings
 
     def body_limit() -> int:
         value = getattr(app.state, "settings", None)
         return (value or resolve_settings(app)).max_body_bytes
+
+    def body_timeout() -> float:
+        value = getattr(app.state, "settings", None)
+        return (value or resolve_settings(app)).body_timeout_s
 
     install_error_handlers(app)
     app.include_router(plans.router)
@@ -152,7 +164,7 @@ def create_app(settings: Settings | None = None) -> ProuteApp:
     app.include_router(viewer.router)
     # Outermost last: the request id wraps everything, including 413s. The lean /track
     # path sits in front of all of it and does their work itself (ProuteApp, LeanTrack).
-    app.add_middleware(BodyLimitMiddleware, limit=body_limit)
+    app.add_middleware(BodyLimitMiddleware, limit=body_limit, timeout=body_timeout)
     app.add_middleware(RequestIdMiddleware)
     app.lean = track.LeanTrack(app, app._stack, body_limit)
 

@@ -43,8 +43,9 @@ def load_polygon(data: Any) -> Any:
     """The polygon of a POLYGON.json document, in a form POST /plan accepts.
 
     Accepts a list of ``[x, y]`` points, a GeoJSON Polygon, a GeoJSON Feature whose
-    geometry is a Polygon, or the shared polygons format ``{"vertices": [...], "holes":
-    [...]}`` (holes become GeoJSON holes, which the planner refuses clearly).
+    geometry is a Polygon, a FeatureCollection of one such Feature, or the shared polygons
+    format ``{"vertices": [...], "holes": [...]}`` (holes become GeoJSON holes, which the
+    planner refuses clearly).
 
     Raises
     ------
@@ -60,6 +61,8 @@ def load_polygon(data: Any) -> Any:
         if not isinstance(geometry, dict) or geometry.get("type") != "Polygon":
             raise InputError("the GeoJSON Feature's geometry must be a Polygon")
         return geometry
+    if data.get("type") == "FeatureCollection":
+        return data  # POST /plan's schema takes a collection of exactly one Feature
     if data.get("type") == "Polygon":
         return {"type": "Polygon", "coordinates": data.get("coordinates")}
     if "vertices" in data:
@@ -126,6 +129,13 @@ class _ProgressBar:
         self.bar.close()
 
 
+def read_input(path: str) -> str:
+    """The text of ``path``, or of standard input for ``-`` (both sub-commands take it)."""
+    if path == "-":
+        return sys.stdin.read()
+    return Path(path).read_text()
+
+
 def _progress(stop: threading.Event, n: int) -> None:
     start = time.monotonic()
     if stop.wait(PROGRESS_AFTER_S):
@@ -143,7 +153,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     from service.schemas import PlanRequest
 
     try:
-        data = json.loads(Path(args.polygon).read_text())
+        data = json.loads(read_input(args.polygon))
         body: dict[str, Any] = {"polygon": load_polygon(data)}
         if args.seed is not None:
             body["seed"] = args.seed
@@ -198,9 +208,22 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
     from service.logs import uvicorn_log_config
     from service.settings import get_settings
+    from service.workers import drain_all
+
+    class DrainingServer(uvicorn.Server):
+        """uvicorn that drains planning on SIGTERM/SIGINT (service.workers.drain_all).
+
+        Waiting plans are answered 503 ``shutting_down`` with ``Retry-After`` at once,
+        while uvicorn stops accepting connections and finishes the other requests
+        within ``PROUTE_SHUTDOWN_GRACE_S``.
+        """
+
+        def handle_exit(self, sig: int, frame: Any) -> None:
+            super().handle_exit(sig, frame)
+            drain_all()
 
     settings = get_settings()
-    uvicorn.run(
+    config = uvicorn.Config(
         "service.app:create_app",
         factory=True,
         host=args.host,
@@ -210,8 +233,14 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         log_config=uvicorn_log_config(settings.log_level),
         access_log=False,  # service.logs writes one JSON line per request instead
         server_header=False,
-        timeout_graceful_shutdown=10,
+        # slowloris: idle keep-alive connections close after keep_alive_s; bodies that
+        # stall are cut by service.middleware after body_timeout_s; uvicorn has no
+        # header-read timeout, so docs/deployment.md puts a reverse proxy in front
+        timeout_keep_alive=settings.keep_alive_s,
+        limit_concurrency=settings.max_connections,
+        timeout_graceful_shutdown=settings.shutdown_grace_s,
     )
+    DrainingServer(config).run()
     return EXIT_OK
 
 
@@ -219,7 +248,7 @@ def _add_plan(subparsers: Any) -> None:
     from service.schemas import DEFAULT_PLAN_TIME_LIMIT_S
 
     p = subparsers.add_parser("plan", help="plan a p-route and print the plan document")
-    p.add_argument("polygon", metavar="POLYGON.json")
+    p.add_argument("polygon", metavar="POLYGON.json", help="the polygon file, - for standard input")
     p.add_argument("--seed", type=int, default=None, help="random seed (recorded in the plan)")
     p.add_argument("--no-refine", action="store_true", help="skip the CasADi refinement")
     p.add_argument(
@@ -253,7 +282,10 @@ COMMANDS: list[Callable[[Any], None]] = [_add_plan, _add_serve, add_simulate_com
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser with every sub-command of :data:`COMMANDS`."""
+    from proute import __version__
+
     parser = argparse.ArgumentParser(prog="proute", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"proute {__version__}")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in COMMANDS:
         add(subparsers)

@@ -36,7 +36,9 @@ __all__ = [
     "NotImplementedYet",
     "PlanNotFound",
     "QueueFull",
+    "RetryLater",
     "ServiceError",
+    "ShuttingDown",
     "TooManyVertices",
     "WorkerFailed",
     "error_body",
@@ -75,15 +77,26 @@ class BodyTooLarge(ServiceError):
     status_code = 413
 
 
-class QueueFull(ServiceError):
-    """Every worker is busy and the planning queue is full."""
+class RetryLater(ServiceError):
+    """A 503 with ``Retry-After``: the request was fine, the server cannot take it now."""
 
-    default_code = "queue_full"
     status_code = 503
 
     def __init__(self, message: str, *, retry_after_s: int, **details: Any) -> None:
         super().__init__(message, retry_after_s=retry_after_s, **details)
         self.headers = {"Retry-After": str(retry_after_s)}
+
+
+class QueueFull(RetryLater):
+    """Every worker is busy and the planning queue is full."""
+
+    default_code = "queue_full"
+
+
+class ShuttingDown(RetryLater):
+    """The server is stopping (SIGTERM): retry on another replica or after the restart."""
+
+    default_code = "shutting_down"
 
 
 class WorkerFailed(ServiceError):

@@ -25,6 +25,7 @@ from types import FrameType, ModuleType
 from typing import Any, ClassVar
 
 from proute.errors import OutsidePolygon, PlannerExhausted, ProuteError
+from service.document import finish_document
 from service.schemas import PlanRequest
 
 __all__ = [
@@ -218,8 +219,7 @@ def plan_document(
     def left() -> float:
         return budget - (time.perf_counter() - started)
 
-    polygon = req.polygon.model_dump() if hasattr(req.polygon, "model_dump") else req.polygon
-    env = Environment(polygon)
+    env = Environment(req.geometry())
     if req.intruder_start is not None and not env.contains_point(req.intruder_start):
         raise OutsidePolygon(
             f"intruder_start {req.intruder_start} is not in the polygon",
@@ -271,7 +271,8 @@ def plan_document(
     if req.intruder_start is not None:
         report.on_step("guard_start", max(report.progress, 0.95))
         _guard_start(doc, list(req.intruder_start))
-    return doc
+    # issue 17: summary and warnings added, stage trees only on request (service.document)
+    return finish_document(doc, ring=req.ring(), include=req.include)
 
 
 class _HardTimeout(BaseException):

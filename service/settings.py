@@ -49,6 +49,9 @@ class Settings(BaseSettings):
         rose 3.5-3.7x over idle at 19 against 4.2-4.4x at 10, tests/service).
     track_cache_size
         Plans whose tracking precomputation is kept in memory (LRU).
+    track_cache_bytes
+        Memory those plans may hold together (LRU by bytes, measured per entry by
+        ``service.contexts.approx_bytes``); default 512 MiB.
     state_secret
         HMAC key for tracking states. Unset: a random key created once and kept in the
         plan store, so restarts and replicas sharing the store accept each other's states.
@@ -64,6 +67,21 @@ class Settings(BaseSettings):
         Runs of one job at most (a new one after each expired lease), then ``failed``.
     plan_max_age_s
         Plans created and jobs finished longer ago are deleted (unset: kept forever).
+    keep_alive_s
+        Seconds an idle keep-alive connection stays open (uvicorn's
+        ``timeout_keep_alive``).
+    body_timeout_s
+        Seconds a request body may take to arrive, from the first read (408 beyond):
+        a stalled upload does not hold a connection and a worker slot for minutes.
+    max_connections
+        Concurrent connections and requests uvicorn serves before answering 503
+        (``limit_concurrency``), so idle or slow clients cannot exhaust memory.
+    shutdown_grace_s
+        Seconds uvicorn lets in-flight requests finish after SIGTERM; waiting plans are
+        answered 503 ``shutting_down`` at once (``service.workers.drain_all``).
+    state_max_age_s
+        Tracking states issued longer ago are refused (422 ``state_expired``); every
+        /track answer carries a fresh one (service/state.py).
     log_level
         ``DEBUG``, ``INFO``, ``WARNING`` or ``ERROR``.
     event_loop
@@ -91,12 +109,18 @@ class Settings(BaseSettings):
     retry_after_s: int = Field(default=5, ge=1, le=3600)
     worker_nice: int = Field(default=19, ge=0, le=19)
     track_cache_size: int = Field(default=128, ge=1, le=100_000)
+    track_cache_bytes: int = Field(default=512 * 1024 * 1024, ge=1024 * 1024, le=2**40)
+    keep_alive_s: int = Field(default=5, ge=1, le=3600)
+    body_timeout_s: float = Field(default=30.0, gt=0, le=3600)
+    max_connections: int = Field(default=1000, ge=1, le=1_000_000)
+    shutdown_grace_s: int = Field(default=10, ge=0, le=3600)
     state_secret: SecretStr | None = None
     job_lease_s: float = Field(default=10.0, ge=1.0, le=3600)
     job_heartbeat_s: float = Field(default=0.25, ge=0.05, le=60)
     job_poll_s: float = Field(default=0.25, ge=0.05, le=60)
     job_max_attempts: int = Field(default=3, ge=1, le=100)
     plan_max_age_s: float | None = Field(default=None, gt=0, le=10 * 365 * 86_400)
+    state_max_age_s: float = Field(default=3600.0, gt=0, le=30 * 86_400)
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
     event_loop: Literal["uvloop", "asyncio"] = "uvloop"
 

@@ -51,3 +51,17 @@ def pg_url() -> Iterator[str]:
         pytest.skip(reason)
     with pg_schema() as url:
         yield url
+
+
+@pytest.fixture
+def frozen_state_clock(monkeypatch: pytest.MonkeyPatch) -> float:
+    """Freeze the tracking states' issue time (service.state) of in-process apps.
+
+    Two answers to the same /track step then carry the same signed state, so tests can
+    compare them byte for byte across a second boundary.
+    """
+    import service.state
+
+    frozen = 1_800_000_000.0
+    monkeypatch.setattr(service.state, "_now", lambda: frozen)
+    return frozen
