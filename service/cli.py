@@ -1,4 +1,4 @@
-"""The ``proute`` command line: ``plan`` and ``serve`` (``simulate`` is added by tracking).
+"""The ``proute`` command line: ``plan``, ``import``, ``serve`` (``simulate`` from tracking).
 
 Extension point: every sub-command is a function in :data:`COMMANDS` that receives the
 argparse sub-parsers object, adds its parser and sets ``func`` (a callable taking the
@@ -162,6 +162,91 @@ def _add_plan(subparsers: Any) -> None:
     p.set_defaults(func=_cmd_plan)
 
 
+def _cmd_import(args: argparse.Namespace) -> int:
+    try:
+        from proute.maps import InvalidMap, import_map
+    except ImportError as exc:  # pragma: no cover - the maps extra is in dev
+        print(
+            f"proute import: needs the maps extra (pip install 'proute[maps]'): {exc}",
+            file=sys.stderr,
+        )
+        return EXIT_FAILURE
+    try:
+        floor = import_map(
+            args.map,
+            free_thresh=args.free_thresh,
+            occupied_thresh=args.occupied_thresh,
+            simplify=args.simplify,
+            seed_point=args.seed_point,
+            fill_holes_below=args.fill_holes_below,
+        )
+    except InvalidMap as exc:
+        print(f"proute import: invalid map: {exc.message}", file=sys.stderr)
+        return EXIT_INVALID
+    poly = floor.polygon
+    holes = [h for h in poly.interiors]
+    print(
+        f"proute import: {len(poly.exterior.coords) - 1} outer vertices, {len(holes)} hole(s)"
+        f" ({floor.holes_dropped} smaller than {args.fill_holes_below:g} m^2 dropped), "
+        f"area {poly.area:.3f} m^2, component of {floor.component_cells} free cells "
+        f"(of {floor.components} free components), tolerance {floor.tolerance:g} m",
+        file=sys.stderr,
+    )
+    for note in floor.notes:
+        print(f"proute import: {note}", file=sys.stderr)
+    if holes:
+        from shapely import Polygon
+
+        smallest = min(Polygon(h).area for h in holes)
+        print(
+            "proute import: the planner refuses holes until they are supported "
+            f"(holes_not_supported); the smallest is {smallest:.4g} m^2: "
+            "--fill-holes-below AREA drops those below AREA",
+            file=sys.stderr,
+        )
+    sys.stdout.write(json.dumps(floor.to_geojson()) + "\n")
+    return EXIT_OK
+
+
+def _add_import(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "import",
+        help="turn a ROS map_server occupancy grid (YAML + PGM/PNG) into a GeoJSON floor",
+        description="Print the free space of a map_server map as a GeoJSON Polygon in metres "
+        "(holes as holes), ready for `proute plan` and POST /plan.",
+    )
+    p.add_argument("map", metavar="MAP.yaml")
+    p.add_argument(
+        "--free-thresh", type=float, default=None, help="override the YAML's free_thresh"
+    )
+    p.add_argument(
+        "--occupied-thresh", type=float, default=None, help="override the YAML's occupied_thresh"
+    )
+    p.add_argument(
+        "--simplify",
+        type=float,
+        default=None,
+        metavar="TOL",
+        help="simplification tolerance in metres (default 1.5 cells; 0 keeps every cell corner)",
+    )
+    p.add_argument(
+        "--seed-point",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("X", "Y"),
+        help="take the free component holding this map-frame point (default: the largest)",
+    )
+    p.add_argument(
+        "--fill-holes-below",
+        type=float,
+        default=0.0,
+        metavar="AREA",
+        help="drop holes (obstacles inside the free space) smaller than AREA m^2 (default 0)",
+    )
+    p.set_defaults(func=_cmd_import)
+
+
 def _add_serve(subparsers: Any) -> None:
     p = subparsers.add_parser("serve", help="start the HTTP service (uvicorn)")
     p.add_argument("--host", default="127.0.0.1")
@@ -170,7 +255,7 @@ def _add_serve(subparsers: Any) -> None:
 
 
 #: Sub-command builders, in help order (the extension point: see the module docstring).
-COMMANDS: list[Callable[[Any], None]] = [_add_plan, _add_serve, add_simulate_command]
+COMMANDS: list[Callable[[Any], None]] = [_add_plan, _add_import, _add_serve, add_simulate_command]
 
 
 def build_parser() -> argparse.ArgumentParser:
