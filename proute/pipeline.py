@@ -167,6 +167,9 @@ class Plan:
             doc["guard_start"] = None if self.guard_start is None else self.guard_start.tolist()
             if self.guard_start is None:
                 doc["guard_start_reason"] = self.extras.get("guard_start_reason")
+        if "robot_radius" in self.extras:  # issue 18; absent for a point guard
+            doc["robot_radius"] = self.extras["robot_radius"]
+            doc.setdefault("summary", {})["unguarded"] = self.extras["unguarded"]
         for key in ("refinement", "game"):
             if key in self.extras:
                 target = doc["speeds"] if key == "game" else doc
@@ -174,15 +177,26 @@ class Plan:
         return doc
 
 
-def _convex_plan(env: Environment, seed: int | None, intruder_speed: float) -> Plan:
-    """SPEC.md section 1: a convex P has no cuts; the route is its centroid, v' = 0."""
+def _convex_plan(
+    env: Environment, seed: int | None, intruder_speed: float, region: Any = None
+) -> Plan:
+    """SPEC.md section 1: a convex P has no cuts; the route is its centroid, v' = 0.
+
+    With a footprint whose region meets no essential cut (every pocket too narrow), the
+    route is one point of P (-) r (its centroid when inside, else a point on its surface).
+    """
     c = shapely.Polygon(env.vertices).centroid
+    extras: dict[str, Any] = {}
+    if region is not None:
+        if not region.polygon.covers(c):
+            c = region.polygon.point_on_surface()
+        extras = _footprint_extras(region)
     route = Route(np.array([[c.x, c.y]]), np.zeros((0, 2), dtype=np.int64))
     speeds = compute_speeds(env, route, intruder_speed=intruder_speed)
     stages = tuple(
         Stage(name, route, speeds.v_prime, 0.0) for name in ("rrt", "pruned", "simplified")
     )
-    return Plan(env, route, speeds, stages, seed, intruder_speed)
+    return Plan(env, route, speeds, stages, seed, intruder_speed, extras=extras)
 
 
 def _resolve_seed(seed: int | np.random.Generator | None) -> tuple[np.random.Generator, int | None]:
@@ -201,6 +215,7 @@ def plan(
     seed: int | np.random.Generator | None = None,
     intruder_speed: float = 1.0,
     rrt: RRTOptions | Mapping[str, Any] | None = None,
+    robot_radius: float = 0.0,
 ) -> Plan:
     """Plan a p-route: Algorithms 1, 2, representatives, Algorithm 5, speeds (SPEC.md 6-8).
 
@@ -214,6 +229,9 @@ def plan(
         v_I > 0 (speeds scale with it).
     rrt
         :class:`RRTOptions` or a mapping of its fields.
+    robot_radius
+        The guard's radius r (input units, issue 18): the route keeps clearance r from
+        every wall (it is planned in P (-) r, :mod:`proute.footprint`); 0 is a point guard.
 
     Returns
     -------
@@ -222,7 +240,8 @@ def plan(
     Raises
     ------
     InvalidPolygon, InvalidOption
-        Bad input.
+        Bad input; ``robot_does_not_fit`` and ``floor_splits`` for a footprint whose route
+        region is empty or in pieces.
     PlannerExhausted
         Algorithm 1 ran out of budget before touching every essential cut; ``details``
         lists the unvisited cut ids and the iterations used.
@@ -236,12 +255,23 @@ def plan(
         )
     options = rrt if isinstance(rrt, RRTOptions) else RRTOptions(**dict(rrt or {}))
     rng, seed_used = _resolve_seed(seed)
-    if not env.essential_cuts:
-        return _convex_plan(env, seed_used, intruder_speed)
+    region = None
+    if robot_radius != 0:
+        from proute.footprint import route_region
 
-    checker = ValidityChecker(env)
+        region = route_region(env, float(robot_radius))
+    if not env.essential_cuts or (region is not None and not region.cut_pieces):
+        return _convex_plan(env, seed_used, intruder_speed, region)
+
+    checker = ValidityChecker(env if region is None else region.env)
     t0 = time.perf_counter()
-    grown = grow_rrt(env, seed=rng, options=options, checker=checker)
+    grown = grow_rrt(
+        env,
+        seed=rng,
+        options=options,
+        checker=checker,
+        cut_pieces=None if region is None else region.cut_pieces,
+    )
     t_rrt = time.perf_counter() - t0
     if grown.status != "success":
         # what to raise, with the other budget's use (a user's next request): the iteration
@@ -267,13 +297,18 @@ def plan(
 
     t0 = time.perf_counter()
     pruned = prune(grown.route)
-    route, unserved, extra = _complete_representatives(env, pruned, rng, options, checker)
+    route, unserved, extra = _complete_representatives(env, pruned, rng, options, checker, region)
+    blocked: tuple[int, ...] = ()
+    if region is not None:  # R(v) wholly outside P (-) r: reported, not served (footprint)
+        blocked = tuple(k for k in unserved if region.polygon.disjoint(env.star_region_shape(k)))
+        unserved = tuple(k for k in unserved if k not in blocked)
     iterations += extra
     t_prune = time.perf_counter() - t0
     pruned_speeds = compute_speeds(env, route, intruder_speed=intruder_speed, unserved=unserved)
 
     t0 = time.perf_counter()
-    simplified = simplify(env, route)
+    route_env = env if region is None else region.env  # shortcuts stay in P (-) r
+    simplified = simplify(route_env, route)
     speeds = compute_speeds(env, simplified, intruder_speed=intruder_speed, unserved=unserved)
     if speeds.v_prime > pruned_speeds.v_prime:
         # SPEC.md section 11 (a documented deviation from the paper): shortcuts can move
@@ -281,7 +316,7 @@ def plan(
         # v', simplify again keeping only the passes that do not raise it. Measured
         # rare (1 of 105 shared polygons in one bench/plan.py run, 0 in another), so the
         # extra speed tables are paid only then.
-        simplified = simplify(env, route, accept=_no_rise(env, intruder_speed, unserved))
+        simplified = simplify(route_env, route, accept=_no_rise(env, intruder_speed, unserved))
         speeds = compute_speeds(env, simplified, intruder_speed=intruder_speed, unserved=unserved)
     t_simplify = time.perf_counter() - t0
 
@@ -290,7 +325,39 @@ def plan(
         Stage("pruned", route, pruned_speeds.v_prime, t_prune),
         Stage("simplified", simplified, speeds.v_prime, t_simplify),
     )
-    return Plan(env, simplified, speeds, stages, seed_used, intruder_speed, iterations, unserved)
+    extras = {} if region is None else _footprint_extras(region, blocked)
+    return Plan(
+        env,
+        simplified,
+        speeds,
+        stages,
+        seed_used,
+        intruder_speed,
+        iterations,
+        unserved,
+        extras=extras,
+    )
+
+
+def _footprint_extras(region: Any, blocked: tuple[int, ...] = ()) -> dict[str, Any]:
+    """The plan document's footprint sections: ``robot_radius`` and ``summary.unguarded``.
+
+    ``unguarded`` lists the essential cuts wholly outside P (-) r (pockets too narrow for
+    the robot; the route never sees into them) and the reflex vertices whose R(v) lies
+    wholly outside P (-) r (the route cannot stand where such a v cannot break LOS, so
+    the speed table leaves v out: v' covers the rest of P, not the regions behind v).
+    """
+    unguarded = [dict(u) for u in region.unguarded]
+    unguarded += [
+        {
+            "reflex_vertex": k,
+            "cut": None,
+            "reason": "the star region R(v) of this reflex vertex lies wholly outside the "
+            "route region: the guard cannot stand where v cannot hide the intruder",
+        }
+        for k in blocked
+    ]
+    return {"robot_radius": region.radius, "unguarded": unguarded}
 
 
 def _no_rise(
@@ -316,6 +383,7 @@ def _complete_representatives(
     rng: np.random.Generator,
     options: RRTOptions,
     checker: ValidityChecker,
+    region: Any = None,
 ) -> tuple[Route, tuple[int, ...], int]:
     """Representatives for every reflex vertex the route sees (SPEC.md section 6).
 
@@ -329,6 +397,11 @@ def _complete_representatives(
         if not assigned.needs_growth:
             return route, (), iterations
         targets = {k: env.star_region_shape(k).buffer(10 * env.eps) for k in assigned.needs_growth}
+        if region is not None:  # footprint: only the part of R(v) the robot can stand in
+            targets = {k: t.intersection(region.polygon) for k, t in targets.items()}
+            targets = {k: t for k, t in targets.items() if not t.is_empty}
+            if not targets:
+                break
         ext = extend_to_regions(env, route, targets, seed=rng, options=options, checker=checker)
         iterations += ext.iterations
         reps = [*route.representatives, *(Representative(k, v) for k, v in ext.reached.items())]

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -551,6 +552,7 @@ def grow_rrt(
     seed: int | np.random.Generator | None,
     options: RRTOptions | None = None,
     checker: ValidityChecker | None = None,
+    cut_pieces: Mapping[int, shapely.LineString] | None = None,
 ) -> RRTResult:
     """Algorithm 1 of the paper with the errata of SPEC.md section 8.
 
@@ -563,7 +565,11 @@ def grow_rrt(
     options
         :class:`RRTOptions`; defaults when None.
     checker
-        Validity checker to use (built from ``env`` when None).
+        Validity checker to use (built from ``env`` when None). With a robot footprint it
+        checks the route region P (-) r instead of P (proute/footprint.py).
+    cut_pieces
+        Footprint only: the part of each essential cut inside the route region; cuts left
+        out are not targets, and the root is drawn on a piece. None: every cut, whole.
 
     Returns
     -------
@@ -588,13 +594,20 @@ def grow_rrt(
     cut_a = np.array([c.segment[0] for c in cuts])
     cut_b = np.array([c.segment[1] for c in cuts])
     unvisited = np.ones(len(cuts), dtype=bool)
+    if cut_pieces is not None:
+        unvisited[[c for c in range(len(cuts)) if c not in cut_pieces]] = False
     tol = 1e3 * env.eps
     lo = np.array(env.bounds[:2])
     hi = np.array(env.bounds[2:])
 
     tree = _Tree.with_capacity(1024)
-    first = int(rng.integers(len(cuts)))
-    start = cut_a[first] + rng.random() * (cut_b[first] - cut_a[first])
+    if cut_pieces is None:
+        first = int(rng.integers(len(cuts)))
+        start = cut_a[first] + rng.random() * (cut_b[first] - cut_a[first])
+    else:
+        first = sorted(cut_pieces)[int(rng.integers(len(cut_pieces)))]
+        at = cut_pieces[first].interpolate(rng.random(), normalized=True)
+        start = np.array([at.x, at.y])
     root = tree.add(start, -1, checker.clearance(start))
     for c in sorted({first, *_cuts_through(start, cut_a, cut_b, tol).tolist()}):
         tree.coverage[c] = root

@@ -95,6 +95,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             body["seed"] = args.seed
         if args.no_refine:
             body["refine"] = {"enabled": False}
+        if args.robot_radius:
+            body["robot_radius"] = args.robot_radius
         request = PlanRequest.model_validate(body)
     except (OSError, ValueError, InputError) as exc:
         if isinstance(exc, ValidationError):
@@ -158,6 +160,13 @@ def _add_plan(subparsers: Any) -> None:
     p.add_argument("polygon", metavar="POLYGON.json")
     p.add_argument("--seed", type=int, default=None, help="random seed (recorded in the plan)")
     p.add_argument("--no-refine", action="store_true", help="skip the CasADi refinement")
+    p.add_argument(
+        "--robot-radius",
+        type=float,
+        default=0.0,
+        metavar="R",
+        help="the guard's radius: the route keeps clearance R from every wall (default 0)",
+    )
     p.add_argument("--svg", metavar="OUT.svg", default=None, help="also write an SVG picture")
     p.set_defaults(func=_cmd_plan)
 

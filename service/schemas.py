@@ -90,6 +90,17 @@ class PlanRequest(_Strict):
     ] = 1.0
     intruder_start: Point | None = None
     seed: Annotated[int | None, Field(strict=True, ge=0, le=2**63 - 1)] = None
+    robot_radius: Annotated[
+        float,
+        Field(
+            strict=True,
+            allow_inf_nan=False,
+            ge=0,
+            le=1e12,
+            description="the guard's radius (input units): the route keeps this clearance "
+            "from every wall; 0 is a point guard (issue 18)",
+        ),
+    ] = 0.0
     rrt: RRTRequestOptions = Field(default_factory=RRTRequestOptions)
     refine: RefineOptions = Field(default_factory=RefineOptions)
     game: GameOptions = Field(default_factory=GameOptions)
