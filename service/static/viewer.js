@@ -624,6 +624,9 @@
     body.rrt = goalBias === null ? {} : { goal_bias: goalBias };
     body.intruder_speed = readNumber("intruder-speed", { min: 1e-6, max: 1e9, label: "the intruder speed" });
     body.refine = { enabled: $("refine").checked };
+    // issue 18: sent only when > 0, so a point guard's request is unchanged
+    const radius = readNumber("robot-radius", { min: 0, max: 1e12, optional: true, label: "the robot radius" });
+    if (radius) body.robot_radius = radius;
     return body;
   }
 
@@ -857,6 +860,12 @@
     }
     if (doc.guard_start === null && doc.guard_start_reason) notes.push(`no guard start: ${doc.guard_start_reason}`);
     if (doc.refinement && doc.refinement.stop_reason) notes.push(`refinement stopped: ${doc.refinement.stop_reason}`);
+    if (doc.refinement && doc.refinement.skipped) notes.push(`refinement skipped: ${doc.refinement.skipped}`);
+    const unguarded = (doc.summary && doc.summary.unguarded) || [];
+    if (unguarded.length) {
+      notes.push(`unguarded (too narrow for r = ${doc.robot_radius}): ` +
+        unguarded.map((u) => `reflex vertex ${u.reflex_vertex}`).join(", "));
+    }
     $("result-notes").textContent = notes.join("; ");
 
     const body = $("stage-table").querySelector("tbody");
