@@ -557,12 +557,19 @@ def _route_geometry(route: Route) -> Any:
 
 
 def _violation(
-    env: Environment, route: Route, star: list[tuple[int, int]], watch: list[Any]
+    env: Environment,
+    route: Route,
+    star: list[tuple[int, int]],
+    watch: list[Any],
+    route_env: Environment | None = None,
 ) -> str | None:
-    """Why a candidate route is not admissible, or None (exact predicates)."""
+    """Why a candidate route is not admissible, or None (exact predicates).
+
+    ``route_env``: where the edges must lie (P (-) r with a footprint; default P).
+    """
     for e, (a, b) in enumerate(route.edges.tolist()):
-        if not env.segment_in_polygon(route.vertices[a], route.vertices[b]):
-            return f"edge {e} leaves P"
+        if not (route_env or env).segment_in_polygon(route.vertices[a], route.vertices[b]):
+            return f"edge {e} leaves P" if route_env is None else f"edge {e} leaves P (-) r"
     for vertex, k in star:
         p = route.vertices[vertex]
         if not (env.in_wedge(k, p)[0] and env.segment_in_polygon(env.vertices[k], p)):
@@ -637,6 +644,10 @@ def refine(
     slide_cut, base_fixed, star = _base_roles(env, route, slide_representatives)
     watch = _unseen_watch(env, route, unserved)
     builder = CorridorBuilder(env)
+    # issue 18: with a footprint the route's edges stay in P (-) r; the visibility
+    # corridors of representatives (builder) stay in P
+    route_env = plan.route_env or env
+    route_builder = builder if route_env is env else CorridorBuilder(route_env)
     t_geometry += time.perf_counter() - t0
 
     history: list[float] = []
@@ -676,7 +687,7 @@ def refine(
             if inner is None:
                 t0 = time.perf_counter()
                 delta_user = delta * frame.scale
-                corridors = builder.corridors(route.segments(), delta_user)
+                corridors = route_builder.corridors(route.segments(), delta_user)
                 star_rows, star_frozen = _star_rows(env, route, frame, star, builder, delta_user)
                 fixed = set(base_fixed) | star_frozen
                 for corridor, (a, b) in zip(corridors, route.edges.tolist(), strict=True):
@@ -726,7 +737,7 @@ def refine(
             t0 = time.perf_counter()
             new_vertices = _positions_from_z(inner.layout, z_new, route, frame, env, slide_cut)
             candidate = route.with_vertices(new_vertices)
-            why = _violation(env, candidate, star, watch)
+            why = _violation(env, candidate, star, watch, plan.route_env)
             new_score = None if why else _score(env, candidate, v_i, unserved)
             t_geometry += time.perf_counter() - t0
             if why is not None or new_score is None:
@@ -774,7 +785,7 @@ def refine(
         if moved is not None:
             collapse["tried"] = True
             candidate = route.with_vertices(moved)
-            if _violation(env, candidate, star, watch) is None:
+            if _violation(env, candidate, star, watch, plan.route_env) is None:
                 new_score = _score(env, candidate, v_i, unserved)
                 collapse["v_prime"] = _v(new_score.speeds.v_prime)
                 if _better(new_score, current):

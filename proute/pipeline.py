@@ -111,6 +111,9 @@ class Plan:
         Algorithm 3's start for ``intruder_start`` (set by the tracking module).
     extras
         Further report sections (``refinement``, ``game``, ``guard_start_reason``).
+    route_env
+        Footprint only (issue 18): the route region P (-) r, where every route edge must
+        lie (the refiner's corridors use it); None: the route may use all of P.
     """
 
     env: Environment
@@ -123,6 +126,7 @@ class Plan:
     unserved: tuple[int, ...] = ()
     guard_start: FloatArray | None = None
     extras: Mapping[str, Any] = field(default_factory=dict)
+    route_env: Environment | None = None
 
     @property
     def v_prime(self) -> float:
@@ -336,6 +340,7 @@ def plan(
         iterations,
         unserved,
         extras=extras,
+        route_env=None if region is None else region.env,
     )
 
 

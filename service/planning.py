@@ -135,12 +135,7 @@ def plan_document(request: Mapping[str, Any] | PlanRequest) -> dict[str, Any]:
     result = run_pipeline(
         env, seed=req.seed, intruder_speed=req.intruder_speed, rrt=req.rrt.model_dump(), **footprint
     )
-    refine_skipped = None
-    if req.refine.enabled and footprint:
-        # issue 18: the refiner's corridors keep edges in P, not in P (-) r; until they use
-        # the route region, a footprint plan stops at the simplified stage, and says so
-        refine_skipped = "the refiner does not keep robot_radius clearance yet (issue 18)"
-    elif req.refine.enabled:
+    if req.refine.enabled:
         # optim.refine comes from the refiner engineer; until it lands the plan stops at
         # the simplified stage (API.md: no "refined" stage then). Not faked here.
         refine = _refiner()
@@ -158,8 +153,6 @@ def plan_document(request: Mapping[str, Any] | PlanRequest) -> dict[str, Any]:
 
         result = attach_game(result, resolution=req.game.resolution)
     doc = finite(result.to_dict())
-    if refine_skipped is not None:
-        doc["refinement"] = {"skipped": refine_skipped}
     if req.intruder_start is not None:
         _guard_start(doc, list(req.intruder_start))
     return doc

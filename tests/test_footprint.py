@@ -157,10 +157,14 @@ def test_bad_radius_is_refused() -> None:
         plan(L_ROOM, seed=1, robot_radius=-1.0)
 
 
-def test_refinement_is_skipped_with_a_footprint_and_says_so() -> None:
-    doc = plan_document({"polygon": L_ROOM, "seed": 2, "robot_radius": 0.5})
-    assert "robot_radius" in doc["refinement"]["skipped"]
-    assert doc["stages"][-1]["name"] == "simplified"
+@pytest.mark.parametrize(("polygon", "r"), [(L_ROOM, 0.5), (COMB, 0.3)])
+def test_refined_route_keeps_clearance(polygon: list, r: float) -> None:
+    """The refiner's corridors use P (-) r for the route's edges (optim/refine.py)."""
+    doc = plan_document({"polygon": polygon, "seed": 2, "robot_radius": r})
+    assert doc["stages"][-1]["name"] == "refined"
+    assert _clearance(polygon, _route_samples(doc)).min() >= r - 1e-8
+    assert doc["speeds"]["v_prime"] <= doc["stages"][-2]["v_prime"]
+    assert len(_unseen(polygon, doc, np.random.default_rng(7))) == 0
 
 
 def test_cli_robot_radius(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -860,7 +860,6 @@
     }
     if (doc.guard_start === null && doc.guard_start_reason) notes.push(`no guard start: ${doc.guard_start_reason}`);
     if (doc.refinement && doc.refinement.stop_reason) notes.push(`refinement stopped: ${doc.refinement.stop_reason}`);
-    if (doc.refinement && doc.refinement.skipped) notes.push(`refinement skipped: ${doc.refinement.skipped}`);
     const unguarded = (doc.summary && doc.summary.unguarded) || [];
     if (unguarded.length) {
       notes.push(`unguarded (too narrow for r = ${doc.robot_radius}): ` +
