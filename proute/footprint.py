@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import shapely
 
-from proute.errors import InvalidOption
+from proute.errors import InvalidOption, InvalidPolygon
 from proute.geometry import Environment
 
 __all__ = ["ARC_SEGMENTS", "RouteRegion", "route_region"]
@@ -173,7 +173,15 @@ def route_region(env: Environment, radius: float) -> RouteRegion:
                 "reason": f"the pocket behind this cut is narrower than {2 * radius:g}",
             }
         )
-    region_env = Environment(np.asarray(region.exterior.coords))
+    try:
+        region_env = Environment(np.asarray(region.exterior.coords))
+    except InvalidPolygon as exc:  # e.g. offset vertices closer than eps (never seen)
+        raise InvalidOption(
+            f"the route region of a robot of radius {radius:g} is degenerate ({exc.message})",
+            code="route_region_invalid",
+            field="robot_radius",
+            robot_radius=radius,
+        ) from None
     return RouteRegion(radius, region, region_env, cut_pieces, tuple(unguarded))
 
 

@@ -289,14 +289,16 @@ def _read_image(path: Path) -> NDArray[np.float64]:
     from PIL import Image, UnidentifiedImageError
 
     try:
-        with Image.open(path) as img:
-            img.load()
-            if img.width * img.height > MAX_CELLS:
+        with Image.open(path) as opened:
+            # the header gives the size: refuse a huge image before decoding it
+            if opened.width * opened.height > MAX_CELLS:
                 raise InvalidMap(
-                    f"the image {path.name!r} has {img.width}x{img.height} cells, more than "
-                    f"{MAX_CELLS}",
-                    cells=img.width * img.height,
+                    f"the image {path.name!r} has {opened.width}x{opened.height} cells, more "
+                    f"than {MAX_CELLS}",
+                    cells=opened.width * opened.height,
                 )
+            img: Image.Image = opened
+            img.load()
             mode = img.mode
             if mode in ("1", "P", "CMYK", "YCbCr", "LAB", "HSV"):
                 img = img.convert("RGBA" if "transparency" in img.info else "RGB")
