@@ -6,7 +6,7 @@ corridor joining the corridors) is rasterised (:func:`proute.maps.rasterize_poly
 written as PGM + YAML, and imported again. Columns: cells, the floor's vertices, read
 (YAML + PGM + classification) and trace (components, marching squares, simplification)
 times in seconds, the imported vertices, the IoU with the original floor, and the IoU of
-the raster itself (the union of its free cells: no import can beat it).
+the raster itself (the union of its free cells: no import can beat it; up to 2000^2).
 
 Run: ``.venv/bin/python bench/maps.py [--sizes 200 500 ...]``.
 """
@@ -26,6 +26,8 @@ from proute.maps import free_space_polygon, load_map, rasterize_polygon, write_m
 
 RESOLUTION = 0.05
 MARGIN = 0.5
+#: Largest size whose raster IoU is computed (column ``raster_iou``; ``-`` above).
+RASTER_IOU_MAX = 2000
 #: Scale of the floor that puts its walls off the cell grid (the raster is aligned with
 #: the floor's box).
 OFF_GRID = 0.9871
@@ -88,11 +90,13 @@ def main() -> None:
             imported = free_space_polygon(grid).polygon
             t2 = time.perf_counter()
             iou = imported.intersection(floor).area / imported.union(floor).area
+            # the raster's own IoU unions a box per run of free cells: minutes above 2000^2
+            raster = f"{raster_iou(grid.free, grid, floor):.4f}" if size <= RASTER_IOU_MAX else "-"
             n0 = sum(len(r.coords) - 1 for r in [floor.exterior, *floor.interiors])
             n1 = sum(len(r.coords) - 1 for r in [imported.exterior, *imported.interiors])
             print(
                 f"{image.shape[0]:>5}x{image.shape[1]:<5} {n0:>8} {t1 - t0:>7.3f} {t2 - t1:>8.3f} "
-                f"{t2 - t0:>8.3f} {n1:>9} {iou:>7.4f} {raster_iou(grid.free, grid, floor):>10.4f}",
+                f"{t2 - t0:>8.3f} {n1:>9} {iou:>7.4f} {raster:>10}",
                 flush=True,
             )
     load = Path("/proc/loadavg").read_text().split()[:3] if Path("/proc/loadavg").exists() else []
