@@ -592,8 +592,6 @@ def rasterize_polygon(
     image, origin
         ``uint8`` array (row 0 at the top) and the map's ``(x, y, yaw)`` origin.
     """
-    from skimage.draw import polygon as fill
-
     poly = polygon if isinstance(polygon, shapely.Polygon) else shapely.Polygon(polygon)
     margin = 3 * resolution if margin is None else margin
     x0, y0, x1, y1 = poly.bounds
@@ -610,12 +608,34 @@ def rasterize_polygon(
         return rows, cols
 
     image = np.zeros((height, width), dtype=np.uint8)
-    rr, cc = fill(*to_rc(poly.exterior), shape=image.shape)
-    image[rr, cc] = 254
-    for hole in poly.interiors:
-        rr, cc = fill(*to_rc(hole), shape=image.shape)
-        image[rr, cc] = 0
+    edges = []
+    for ring in (poly.exterior, *poly.interiors):
+        rows, cols = to_rc(ring)
+        edges.append(np.column_stack([rows[:-1], cols[:-1], rows[1:], cols[1:]]))
+    _scanline_fill(image, np.vstack(edges), 254)
     return image, (ox, oy, 0.0)
+
+
+def _scanline_fill(image: NDArray[np.uint8], edges: NDArray[np.float64], value: int) -> None:
+    """Set the cells whose centre is inside the rings (even-odd rule, so holes stay out).
+
+    ``edges`` rows are ``(row0, col0, row1, col1)`` in cell-centre coordinates. A scanline
+    per row (O(rows x edges) in numpy): skimage.draw.polygon tests every cell of the box
+    against every vertex, minutes for a 4000^2 map of a 16000-vertex floor.
+    """
+    r0, c0, r1, c1 = edges.T
+    lo, hi = np.minimum(r0, r1), np.maximum(r0, r1)
+    height, width = image.shape
+    for row in range(height):
+        active = (lo <= row) & (row < hi)  # half-open: a vertex on the line counts once
+        if not active.any():
+            continue
+        a0, a1, b0, b1 = r0[active], c0[active], r1[active], c1[active]
+        xs = np.sort(a1 + (row - a0) * (b1 - a1) / (b0 - a0))
+        start = np.ceil(xs[0::2]).astype(np.int64).clip(0, width)
+        stop = (np.floor(xs[1::2]).astype(np.int64) + 1).clip(0, width)
+        for c_start, c_stop in zip(start.tolist(), stop.tolist(), strict=True):
+            image[row, c_start:c_stop] = value
 
 
 def write_map(
