@@ -124,6 +124,9 @@ class Plan:
         Algorithm 3's start for ``intruder_start`` (set by the tracking module).
     extras
         Further report sections (``refinement``, ``game``, ``guard_start_reason``).
+    route_env
+        Footprint only (issue 18): the route region P (-) r, where every route edge must
+        lie (the refiner's corridors use it); None: the route may use all of P.
     """
 
     env: Environment
@@ -136,6 +139,7 @@ class Plan:
     unserved: tuple[int, ...] = ()
     guard_start: FloatArray | None = None
     extras: Mapping[str, Any] = field(default_factory=dict)
+    route_env: Environment | None = None
 
     @property
     def v_prime(self) -> float:
@@ -185,6 +189,9 @@ class Plan:
             doc["guard_start"] = None if self.guard_start is None else self.guard_start.tolist()
             if self.guard_start is None:
                 doc["guard_start_reason"] = self.extras.get("guard_start_reason")
+        if "robot_radius" in self.extras:  # issue 18; absent for a point guard
+            doc["robot_radius"] = self.extras["robot_radius"]
+            doc.setdefault("summary", {})["unguarded"] = self.extras["unguarded"]
         for key in ("refinement", "game"):
             if key in self.extras:
                 target = doc["speeds"] if key == "game" else doc
@@ -192,15 +199,26 @@ class Plan:
         return doc
 
 
-def _convex_plan(env: Environment, seed: int | None, intruder_speed: float) -> Plan:
-    """SPEC.md section 1: a convex P has no cuts; the route is its centroid, v' = 0."""
+def _convex_plan(
+    env: Environment, seed: int | None, intruder_speed: float, region: Any = None
+) -> Plan:
+    """SPEC.md section 1: a convex P has no cuts; the route is its centroid, v' = 0.
+
+    With a footprint whose region meets no essential cut (every pocket too narrow), the
+    route is one point of P (-) r (its centroid when inside, else a point on its surface).
+    """
     c = shapely.Polygon(env.vertices).centroid
+    extras: dict[str, Any] = {}
+    if region is not None:
+        if not region.polygon.covers(c):
+            c = region.polygon.point_on_surface()
+        extras = _footprint_extras(region)
     route = Route(np.array([[c.x, c.y]]), np.zeros((0, 2), dtype=np.int64))
     speeds = compute_speeds(env, route, intruder_speed=intruder_speed)
     stages = tuple(
         Stage(name, route, speeds.v_prime, 0.0) for name in ("rrt", "pruned", "simplified")
     )
-    return Plan(env, route, speeds, stages, seed, intruder_speed)
+    return Plan(env, route, speeds, stages, seed, intruder_speed, extras=extras)
 
 
 def _resolve_seed(seed: int | np.random.Generator | None) -> tuple[np.random.Generator, int | None]:
@@ -221,6 +239,7 @@ def plan(
     rrt: RRTOptions | Mapping[str, Any] | None = None,
     progress: Callable[[Stage], None] | None = None,
     time_limit_s: float | None = None,
+    robot_radius: float = 0.0,
 ) -> Plan:
     """Plan a p-route: Algorithms 1, 2, representatives, Algorithm 5, speeds (SPEC.md 6-8).
 
@@ -245,6 +264,9 @@ def plan(
         there raises PlannerExhausted). The speed tables of a stage always complete (a
         v' must be exact); a stage that would start after the budget ran out is not run
         and reported with status ``budget_exhausted`` and the previous stage's route.
+    robot_radius
+        The guard's radius r (input units, issue 18): the route keeps clearance r from
+        every wall (it is planned in P (-) r, :mod:`proute.footprint`); 0 is a point guard.
 
     Returns
     -------
@@ -253,7 +275,8 @@ def plan(
     Raises
     ------
     InvalidPolygon, InvalidOption
-        Bad input.
+        Bad input; ``robot_does_not_fit`` and ``floor_splits`` for a footprint whose route
+        region is empty or in pieces.
     PlannerExhausted
         Algorithm 1 ran out of budget before touching every essential cut; ``details``
         lists the unvisited cut ids and the iterations used.
@@ -268,8 +291,13 @@ def plan(
     options = rrt if isinstance(rrt, RRTOptions) else RRTOptions(**dict(rrt or {}))
     rng, seed_used = _resolve_seed(seed)
     report = progress or (lambda stage: None)
-    if not env.essential_cuts:
-        convex = _convex_plan(env, seed_used, intruder_speed)
+    region = None
+    if robot_radius != 0:
+        from proute.footprint import route_region
+
+        region = route_region(env, float(robot_radius))
+    if not env.essential_cuts or (region is not None and not region.cut_pieces):
+        convex = _convex_plan(env, seed_used, intruder_speed, region)
         for stage in convex.stages:
             report(stage)
         return convex
@@ -281,9 +309,15 @@ def plan(
 
     if time_limit_s is not None:
         options = replace(options, time_limit_s=min(options.time_limit_s, max(left(), 1e-3)))
-    checker = ValidityChecker(env)
+    checker = ValidityChecker(env if region is None else region.env)
     t0 = _clock()
-    grown = grow_rrt(env, seed=rng, options=options, checker=checker)
+    grown = grow_rrt(
+        env,
+        seed=rng,
+        options=options,
+        checker=checker,
+        cut_pieces=None if region is None else region.cut_pieces,
+    )
     t_rrt = _clock() - t0
     if grown.status != "success":
         # what to raise, with the other budget's use (a user's next request): the iteration
@@ -317,7 +351,11 @@ def plan(
     if time_limit_s is not None:
         options = replace(options, time_limit_s=max(left(), 1e-3))
     pruned = prune(grown.route)
-    route, unserved, extra = _complete_representatives(env, pruned, rng, options, checker)
+    route, unserved, extra = _complete_representatives(env, pruned, rng, options, checker, region)
+    blocked: tuple[int, ...] = ()
+    if region is not None:  # R(v) wholly outside P (-) r: reported, not served (footprint)
+        blocked = tuple(k for k in unserved if region.polygon.disjoint(env.star_region_shape(k)))
+        unserved = tuple(k for k in unserved if k not in blocked)
     iterations += extra
     # the pruned table belongs to the pruned stage (issue 15: it was outside every timer)
     t_table = _clock()
@@ -330,7 +368,8 @@ def plan(
     report(stage_pruned)
 
     t0 = _clock()
-    simplified = simplify(env, route) if left() > 0.0 else route
+    route_env = env if region is None else region.env  # shortcuts stay in P (-) r
+    simplified = simplify(route_env, route) if left() > 0.0 else route
     # the simplified stage needs one more table; its cost grows with the tree's edges
     # (k x E shadow evaluations), so it is estimated from the pruned table's: the stage
     # is not completed when that would end past the budget (a table cannot stop
@@ -353,7 +392,11 @@ def plan(
             intruder_speed,
             iterations,
             unserved,
-            extras={TABLE_SECONDS: t_table},
+            extras={
+                TABLE_SECONDS: t_table,
+                **({} if region is None else _footprint_extras(region, blocked)),
+            },
+            route_env=None if region is None else region.env,
         )
     t_table = _clock()
     speeds = compute_speeds(env, simplified, intruder_speed=intruder_speed, unserved=unserved)
@@ -364,13 +407,16 @@ def plan(
         # v', simplify again keeping only the passes that do not raise it. Measured
         # rare (1 of 105 shared polygons in one bench/plan.py run, 0 in another), so the
         # extra speed tables are paid only then.
-        simplified = simplify(env, route, accept=_no_rise(env, intruder_speed, unserved))
+        simplified = simplify(route_env, route, accept=_no_rise(env, intruder_speed, unserved))
         speeds = compute_speeds(env, simplified, intruder_speed=intruder_speed, unserved=unserved)
     t_simplify = _clock() - t0
 
     stage_simplified = Stage("simplified", simplified, speeds.v_prime, t_simplify)
     report(stage_simplified)
     stages = (stage_rrt, stage_pruned, stage_simplified)
+    extras = {TABLE_SECONDS: t_table}
+    if region is not None:
+        extras.update(_footprint_extras(region, blocked))
     return Plan(
         env,
         simplified,
@@ -380,8 +426,30 @@ def plan(
         intruder_speed,
         iterations,
         unserved,
-        extras={TABLE_SECONDS: t_table},
+        extras=extras,
+        route_env=None if region is None else region.env,
     )
+
+
+def _footprint_extras(region: Any, blocked: tuple[int, ...] = ()) -> dict[str, Any]:
+    """The plan document's footprint sections: ``robot_radius`` and ``summary.unguarded``.
+
+    ``unguarded`` lists the essential cuts wholly outside P (-) r (pockets too narrow for
+    the robot; the route never sees into them) and the reflex vertices whose R(v) lies
+    wholly outside P (-) r (the route cannot stand where such a v cannot break LOS, so
+    the speed table leaves v out: v' covers the rest of P, not the regions behind v).
+    """
+    unguarded = [dict(u) for u in region.unguarded]
+    unguarded += [
+        {
+            "reflex_vertex": k,
+            "cut": None,
+            "reason": "the star region R(v) of this reflex vertex lies wholly outside the "
+            "route region: the guard cannot stand where v cannot hide the intruder",
+        }
+        for k in blocked
+    ]
+    return {"robot_radius": region.radius, "unguarded": unguarded}
 
 
 def _no_rise(
@@ -407,6 +475,7 @@ def _complete_representatives(
     rng: np.random.Generator,
     options: RRTOptions,
     checker: ValidityChecker,
+    region: Any = None,
 ) -> tuple[Route, tuple[int, ...], int]:
     """Representatives for every reflex vertex the route sees (SPEC.md section 6).
 
@@ -420,6 +489,11 @@ def _complete_representatives(
         if not assigned.needs_growth:
             return route, (), iterations
         targets = {k: env.star_region_shape(k).buffer(10 * env.eps) for k in assigned.needs_growth}
+        if region is not None:  # footprint: only the part of R(v) the robot can stand in
+            targets = {k: t.intersection(region.polygon) for k, t in targets.items()}
+            targets = {k: t for k, t in targets.items() if not t.is_empty}
+            if not targets:
+                break
         ext = extend_to_regions(env, route, targets, seed=rng, options=options, checker=checker)
         iterations += ext.iterations
         reps = [*route.representatives, *(Representative(k, v) for k, v in ext.reached.items())]

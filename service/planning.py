@@ -234,6 +234,7 @@ def plan_document(
     report = ProgressReport(
         progress or (lambda _: None), refine=refine is not None, game=req.game.enabled
     )
+    footprint = {"robot_radius": req.robot_radius} if req.robot_radius > 0 else {}
     rrt = req.rrt.model_dump()
     if "time_limit_s" not in req.rrt.model_fields_set and not req.legacy_budget():
         rrt["time_limit_s"] = RRT_SHARE * budget
@@ -244,6 +245,7 @@ def plan_document(
         rrt=rrt,
         time_limit_s=max(left(), 1e-3),
         progress=report.on_stage,
+        **footprint,
     )
     if refine is not None:
         # the refiner gets what is left of the plan's budget (its own limit, when the

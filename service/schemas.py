@@ -253,6 +253,17 @@ class PlanRequest(_Strict):
         default=None,
         description="random seed; null: drawn and recorded in the document (same seed, same plan)",
     )
+    robot_radius: Annotated[
+        float,
+        Field(
+            strict=True,
+            allow_inf_nan=False,
+            ge=0,
+            le=1e12,
+            description="the guard's radius (input units): the route keeps this clearance "
+            "from every wall; 0 is a point guard (issue 18)",
+        ),
+    ] = 0.0
     rrt: RRTRequestOptions = Field(
         default_factory=RRTRequestOptions, description="Algorithm 1 (the RRT)"
     )
