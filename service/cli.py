@@ -1,4 +1,4 @@
-"""The ``proute`` command line: ``plan`` and ``serve`` (``simulate`` is added by tracking).
+"""The ``proute`` command line: ``plan``, ``serve``, ``simulate`` and ``batch``.
 
 Extension point: every sub-command is a function in :data:`COMMANDS` that receives the
 argparse sub-parsers object, adds its parser and sets ``func`` (a callable taking the
@@ -8,6 +8,7 @@ write ``def _add_simulate(subparsers) -> None`` (here or in another module of pa
 
 Exit status of ``plan`` (API.md): 0 success, 2 invalid input (message on stderr), 3 the
 planner ran out of budget; 1 for anything else (e.g. the SVG renderer is unavailable).
+``batch`` has its own (service/batch.py): 0, 2 bad arguments, 4 some requests failed.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from service.batch import add_batch_command
 from service.cli_simulate import add_simulate_command
 
 __all__ = ["COMMANDS", "EXIT_BUDGET", "EXIT_INVALID", "EXIT_OK", "load_polygon", "main"]
@@ -170,7 +172,12 @@ def _add_serve(subparsers: Any) -> None:
 
 
 #: Sub-command builders, in help order (the extension point: see the module docstring).
-COMMANDS: list[Callable[[Any], None]] = [_add_plan, _add_serve, add_simulate_command]
+COMMANDS: list[Callable[[Any], None]] = [
+    _add_plan,
+    _add_serve,
+    add_simulate_command,
+    add_batch_command,  # issue 20: service/batch.py
+]
 
 
 def build_parser() -> argparse.ArgumentParser:
