@@ -318,6 +318,13 @@ def _read_input(path: Path) -> tuple[Any, dict[str, Any] | None]:
         return None, _invalid(str(exc))
 
 
+def _vertex_count(model: Any) -> int:
+    """Vertices of the polygon without a repeated closing vertex (as the document has)."""
+    polygon = model.polygon
+    rings = polygon.coordinates if hasattr(polygon, "coordinates") else [polygon]
+    return sum(len(r) - (len(r) > 1 and r[0] == r[-1]) for r in rings)
+
+
 def build_requests(
     inputs: Sequence[Path], seeds: Sequence[int | None], options: Mapping[str, Any], label: str
 ) -> list[BatchRequest]:
@@ -358,7 +365,7 @@ def build_requests(
             dumped = model.model_dump(mode="json")
             requests.append(
                 BatchRequest(
-                    str(path), seed, label, model.n_vertices(), request_key(dumped), dumped
+                    str(path), seed, label, _vertex_count(model), request_key(dumped), dumped
                 )
             )
     return requests
