@@ -392,8 +392,12 @@ def test_resume_after_the_batch_is_killed(good_folder: Path, engine: str) -> Non
             proc.wait(timeout=60)
         finally:
             proc.kill()
-    if engine == "local":  # the workers die with the batch (PR_SET_PDEATHSIG)
-        assert below and all(_wait_gone(pid, 30) for pid in below)
+    # nothing is left running: local workers die with the batch (PR_SET_PDEATHSIG), and
+    # the local Ray instance that the batch started shares its fate (Ray's own rule), but
+    # for Ray's dashboard and runtime-env agents, which exited 70-80 s after the driver here
+    agents = (b"ray::DashboardAgent", b"ray::RuntimeEnvAgent")
+    below = {pid: cmd for pid, cmd in below.items() if not cmd.startswith(agents)}
+    assert below and {pid: below[pid] for pid in below if not _wait_gone(pid, 60)} == {}
     done = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in out.glob("*.json")}
     assert len(done) >= 3
     assert not (out / "summary.csv").exists()  # written at the end, never partially
