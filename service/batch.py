@@ -630,10 +630,15 @@ class RayEngine:
 
         self._ray = ray
         if not ray.is_initialized():
-            kwargs: dict[str, Any] = {"log_to_driver": False, "include_dashboard": False}
-            if self.address is None:
-                kwargs["num_cpus"] = self.workers or os.cpu_count() or 1
-            ray.init(address=self.address, **kwargs)
+            kwargs: dict[str, Any] = {}
+            if self.address is None:  # these are options of a new instance, not of joining
+                cpus = self.workers or os.cpu_count() or 1
+                kwargs = {"num_cpus": cpus, "include_dashboard": False, "log_to_driver": False}
+            try:
+                ray.init(address=self.address, **kwargs)
+            except (ConnectionError, TimeoutError, ValueError, RuntimeError) as exc:
+                where = self.address or "a local instance"
+                raise BatchError(f"Ray: cannot start or join {where}: {_first_line(exc)}") from None
             self._started_here = True
         if self.workers is None:
             self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
