@@ -33,10 +33,16 @@ Decisions (the issue is silent on them):
   deterministic for a seeded request and are recorded at once.
 - **Time limit.** Per request: the worker interrupts itself at the limit (SIGALRM, as in
   the service; ``planner_exhausted``/``hard_time_limit``), and the parent kills a worker
-  that is still busy :data:`HANG_GRACE_S` later (``time_limit``). The default limit is the
-  request's own budget (``rrt.time_limit_s + refine.time_limit_s``) plus
+  that is still busy :data:`HANG_GRACE_S` later (``time_limit``). A local worker so
+  interrupted is replaced by a fresh process; a Ray worker is not (Ray has no per-task
+  way to retire it), only the parent's deadline (``ray.cancel(force=True)``) binds there.
+  The default limit is the request's own budget (``rrt.time_limit_s + refine.time_limit_s``) plus
   :data:`DEFAULT_SLACK_S`, since environment building and the game have no budget of
-  their own.
+  their own. A local worker's clock starts once it has loaded the planner; a Ray task's
+  at submission (the batch keeps at most ``--workers`` tasks in flight, so a task waits
+  for a CPU only on a cluster busy with other work). The RRT's own ``time_limit_s`` makes
+  a plan depend on the machine's speed when it is reached (``planner_exhausted``), as
+  with ``proute plan``.
 - **Resume.** A document is written to a temporary file in the output folder and renamed
   (atomic on POSIX), so a document that exists is complete. A rerun skips a request whose
   document parses as a JSON object with the request's seed, stages and the running
@@ -103,6 +109,7 @@ MAX_STARTUP_FAILURES = 3
 POLL_S = 0.5
 
 EXIT_OK = 0
+EXIT_FAILURE = 1
 EXIT_INVALID = 2
 #: Some requests failed (each has its row and reason in summary.csv).
 EXIT_PARTIAL = 4
@@ -118,6 +125,10 @@ Status = Literal["ok", "failed", "not_run"]
 
 class BatchError(Exception):
     """Unusable command-line arguments (exit status 2); the message names the problem."""
+
+
+class WorkersFailed(RuntimeError):
+    """Local workers keep failing to start (exit status 1): the batch cannot go on."""
 
 
 # --------------------------------------------------------------------------- requests
@@ -159,6 +170,9 @@ class Outcome:
 
 def parse_seeds(text: str) -> list[int | None]:
     """Seeds from ``"0-9"``, ``"1,4,7"``, ``"0-4,10"`` or ``"none"`` (the planner's default).
+
+    With ``none`` the planner draws the seed (recorded in the document): such a request
+    is not reproducible, and a rerun keeps the document it finds.
 
     Raises
     ------
@@ -409,7 +423,7 @@ def _existing_document(out_dir: Path, request: BatchRequest) -> dict[str, Any] |
     if (
         isinstance(doc, dict)
         and isinstance(doc.get("stages"), list)
-        and doc.get("seed") == request.body["seed"]
+        and (request.body["seed"] is None or doc.get("seed") == request.body["seed"])
         and doc.get("version") == VERSION
     ):
         return doc
@@ -576,6 +590,11 @@ class LocalEngine:
                     _, key, result = message
                     worker.key, worker.deadline = None, math.inf
                     events.append(("result", key, result))
+                    if (result.get("error") or {}).get("reason") == "hard_time_limit":
+                        # SIGALRM stopped Python code anywhere (an import, a compile): the
+                        # next plan gets a fresh process (an interrupted worker was seen to
+                        # run its next plan past the alarm)
+                        self._retire(worker, kill=True)
         now = time.monotonic()
         for worker in list(self._pool):
             if worker.key is not None and now > worker.deadline:
@@ -592,7 +611,7 @@ class LocalEngine:
     def _startup_failed(self, reason: str) -> None:
         self._startup_failures += 1
         if self._startup_failures >= MAX_STARTUP_FAILURES:
-            raise RuntimeError(f"{MAX_STARTUP_FAILURES} workers in a row failed: {reason}")
+            raise WorkersFailed(f"{MAX_STARTUP_FAILURES} workers in a row failed: {reason}")
 
     def close(self) -> None:
         for worker in list(self._pool):
@@ -799,8 +818,11 @@ def run_batch(
         raise BatchError(f"--workers {workers}: must be 1 to {MAX_WORKERS}")
     if time_limit_s is not None and not 0 < time_limit_s <= 86_400:
         raise BatchError(f"--time-limit {time_limit_s:g}: must be in (0, 86400] seconds")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    _remove_stale_temporaries(out_dir)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        _remove_stale_temporaries(out_dir)
+    except OSError as exc:
+        raise BatchError(f"--out {str(out_dir)!r}: {exc}") from None
     outcomes = [Outcome(r) for r in requests]
     bar = _Progress(len(outcomes), progress, verbose)
     # requests sharing a content hash (the same polygon in two files) are planned once
@@ -976,6 +998,9 @@ def _cmd_batch(args: argparse.Namespace) -> int:
     except BatchError as exc:
         print(f"proute batch: {exc}", file=sys.stderr)
         return EXIT_INVALID
+    except WorkersFailed as exc:
+        print(f"proute batch: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
     except KeyboardInterrupt:
         print("proute batch: interrupted; rerun the same command to resume", file=sys.stderr)
         return EXIT_INTERRUPTED

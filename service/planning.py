@@ -187,11 +187,11 @@ def run_plan_job(request: dict[str, Any], hard_limit_s: float) -> dict[str, Any]
     use_alarm = threading.current_thread() is threading.main_thread() and hasattr(
         signal, "setitimer"
     )
-    previous = None
-    if use_alarm:
-        previous = signal.signal(signal.SIGALRM, _on_alarm)
-        signal.setitimer(signal.ITIMER_REAL, hard_limit_s)
+    previous = signal.getsignal(signal.SIGALRM) if use_alarm else None
     try:
+        if use_alarm:  # armed inside the try: a short limit may fire before the next line
+            signal.signal(signal.SIGALRM, _on_alarm)
+            signal.setitimer(signal.ITIMER_REAL, hard_limit_s)
         # encoded here, in the worker: unpickling a large dict and encoding it as JSON in
         # the server process would hold the GIL and stall the event loop (/track) for
         # milliseconds per plan; a bytes object crosses the pipe as one copy

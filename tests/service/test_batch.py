@@ -21,9 +21,11 @@ from pathlib import Path
 import pytest
 from svc_helpers import L_SHAPE, REPO, SQUARE
 
+from service import batch
 from service.batch import (
     BatchError,
     comparable_document,
+    expand_inputs,
     parse_seeds,
     parse_sets,
     request_key,
@@ -62,6 +64,8 @@ GOOD = {
 }
 #: Bad inputs: one the library refuses (in a worker), one that is not JSON (in the parent).
 BAD = {"bowtie.json": [[0, 0], [10, 10], [10, 0], [0, 10]], "broken.json": "{not json"}
+#: The same polygon as l.json in another file: one document, two rows.
+COPY = {"floors/copy-of-l.json": GOOD["l.json"]}
 SEEDS = (0, 1)
 NO_REFINE = ("--set", "refine.enabled=false")
 #: Slower requests for the kill tests, so that requests are still running when we kill.
@@ -102,7 +106,7 @@ def _comparable_bytes(doc: dict[str, object]) -> bytes:
 def local_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, int]:
     """The local engine on 6 good + 2 bad inputs x 2 seeds, run once for the module."""
     base = tmp_path_factory.mktemp("batch")
-    folder = _write(base / "in", {**GOOD, **BAD})
+    folder = _write(base / "in", {**GOOD, **BAD, **COPY})
     out = base / "out"
     status = main(["batch", str(folder), "--out", str(out), "--seeds", "0-1", *NO_REFINE])
     return folder, out, status
@@ -164,6 +168,13 @@ def test_bad_arguments_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert not (tmp_path / "out").exists()
 
 
+def test_expand_inputs_skips_hidden_and_the_output_folder(tmp_path: Path) -> None:
+    folder = _write(tmp_path, {"a.json": SQUARE, "b/c.json": SQUARE, ".git/x.json": SQUARE})
+    _write(tmp_path / "out", {"0123.json": {}})
+    found = expand_inputs([folder, folder / "a.json"], tmp_path / "out")
+    assert found == [folder / "a.json", folder / "b" / "c.json", folder / "a.json"]
+
+
 def test_request_key_is_a_content_hash() -> None:
     body = PlanRequest.model_validate({"polygon": L_SHAPE, "seed": 1}).model_dump(mode="json")
     assert request_key(body) == request_key(dict(reversed(list(body.items()))))
@@ -178,11 +189,16 @@ def test_local_folder_documents_and_summary(local_run: tuple[Path, Path, int]) -
     folder, out, status = local_run
     assert status == 4  # some requests failed: the two bad inputs
     rows = _summary(out)
-    assert len(rows) == (len(GOOD) + len(BAD)) * len(SEEDS)
+    assert len(rows) == (len(GOOD) + len(BAD) + len(COPY)) * len(SEEDS)
     by_input = {(Path(r["input"]).relative_to(folder).as_posix(), int(r["seed"])): r for r in rows}
-    assert set(by_input) == {(name, s) for name in {**GOOD, **BAD} for s in SEEDS}
+    assert set(by_input) == {(name, s) for name in {**GOOD, **BAD, **COPY} for s in SEEDS}
+    for seed in SEEDS:  # a duplicate polygon shares the document (planned once)
+        assert (
+            by_input["floors/copy-of-l.json", seed]["document"]
+            == (by_input["l.json", seed]["document"])
+        )
     for (name, seed), row in by_input.items():
-        if name in BAD:
+        if name not in GOOD:
             continue
         assert row["status"] == "ok", row
         assert row["attempts"] == "1" and row["resumed"] == "False"
@@ -220,7 +236,7 @@ def test_local_rerun_plans_nothing_again(local_run: tuple[Path, Path, int]) -> N
     assert status == 4
     rows = _summary(out)
     assert all(r["resumed"] == "True" for r in rows if r["status"] == "ok")
-    assert sum(r["status"] == "ok" for r in rows) == len(GOOD) * len(SEEDS)
+    assert sum(r["status"] == "ok" for r in rows) == (len(GOOD) + len(COPY)) * len(SEEDS)
     assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.json")} == before
 
 
@@ -263,18 +279,26 @@ def test_refined_document_equals_proute_plan(tmp_path: Path) -> None:
     assert _comparable_bytes(json.loads(done.stdout)) == _comparable_bytes(batched)
 
 
-def test_time_limit_fails_only_that_request(tmp_path: Path) -> None:
+@pytest.mark.parametrize("grace_s", [1.0, batch.HANG_GRACE_S], ids=["kill", "alarm"])
+def test_time_limit_fails_the_requests_not_the_batch(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, grace_s: float
+) -> None:
+    """Each request over its limit fails, stopped by its worker or killed by the parent.
+
+    One worker, three requests of ~1 s: the later ones run after an interrupted one. With
+    the parent's kill 1 s past the limit either may stop a request; with the default
+    grace the worker's own alarm stops each one (a reused interrupted worker did not).
+    """
+    monkeypatch.setattr(batch, "HANG_GRACE_S", grace_s)
     folder = _write(tmp_path / "in", {"u.json": U_SHAPE})
     out = tmp_path / "out"
-    args = ["batch", str(folder), "--out", str(out), "--time-limit", "0.01", *SLOW]
-    assert main(args) == 4
-    (row,) = _summary(out)
-    assert (row["status"], row["error_code"], row["attempts"]) == (
-        "failed",
-        "planner_exhausted",
-        "1",
-    )
-    assert "0.01 s" in row["reason"]
+    args = ["batch", str(folder), "--out", str(out), "--seeds", "0-2", "--workers", "1"]
+    assert main([*args, "--time-limit", "0.01", *SLOW]) == 4
+    rows = _summary(out)
+    assert [r["status"] for r in rows] == ["failed"] * 3
+    codes = {"planner_exhausted", "time_limit"} if grace_s < 5 else {"planner_exhausted"}
+    assert {r["error_code"] for r in rows} <= codes
+    assert all(r["attempts"] == "1" for r in rows)  # a timeout is not retried
     assert list(out.glob("*.json")) == []
 
 
