@@ -120,7 +120,7 @@ def main() -> int:
                 import ray
 
                 start = time.perf_counter()
-                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+                ray.init("local", num_cpus=workers, include_dashboard=False, log_to_driver=False)
                 ray_start = time.perf_counter() - start
 
                 def make_engine(workers: int = workers) -> RayEngine:

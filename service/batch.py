@@ -6,7 +6,8 @@ by a content hash of the request, and ``summary.csv`` with one row per request::
     inputs (files, folders) x seeds x options -> PlanRequest dicts -> engine -> documents
                                                                              -> summary.csv
 
-Each request runs :func:`service.planning.run_plan_job`, the composition that POST /plan
+Each request runs :func:`service.planning.run_plan_job` (in :func:`run_batch_job`, after
+:func:`warm_worker`), the composition that POST /plan
 and ``proute plan`` run (:func:`service.planning.plan_document`), so a document of the
 batch is the document ``proute plan`` prints for the same seed and options, byte for byte
 once the run-specific timings (every key named ``seconds``, :data:`RUN_SPECIFIC_KEYS`)
@@ -87,6 +88,8 @@ __all__ = [
     "parse_sets",
     "request_key",
     "run_batch",
+    "run_batch_job",
+    "warm_worker",
 ]
 
 #: Keys whose values are wall-clock timings of one run (stages, refinement, game): dropped
@@ -476,19 +479,55 @@ def _die_with_parent(parent_pid: int) -> None:
         os._exit(1)
 
 
+#: Modules a plan may import, loaded by :func:`warm_worker`.
+_PLAN_MODULES = ("proute.pipeline", "proute.game", "optim", "optim.refine", "service.planning")
+_warm = False
+
+
+def warm_worker() -> None:
+    """Import everything a plan imports and load the compiled kernels, once per process.
+
+    Before any request arms its alarm: an alarm that fired while ``from proute.pipeline
+    import plan`` was compiling a module's source was swallowed (seen here, CPython
+    3.11), and that plan then ran to its end, seconds past its limit. Planning after
+    this imports nothing new.
+    """
+    global _warm
+    if _warm:
+        return
+    import importlib
+
+    from service.planning import ping
+
+    for name in _PLAN_MODULES:
+        try:
+            importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name != name:  # the module is there but one of ITS imports is missing
+                raise
+    ping()  # the RRT and tracking kernels (numba's disk cache)
+    _warm = True
+
+
+def run_batch_job(body: dict[str, Any], limit_s: float) -> dict[str, Any]:
+    """The task of both engines: :func:`service.planning.run_plan_job` in a warm worker."""
+    from service.planning import run_plan_job
+
+    warm_worker()
+    return run_plan_job(body, limit_s)
+
+
 def _local_worker_main(conn: multiprocessing.connection.Connection, parent_pid: int) -> None:
     """A local worker: warm up, say ready, then run requests until the pipe closes."""
     _die_with_parent(parent_pid)
-    from service.planning import ping, run_plan_job
-
-    ping()  # load the compiled kernels before the first request's clock starts
+    warm_worker()  # before the first request's clock starts
     conn.send(("ready", os.getpid()))
     while True:
         try:
             key, body, limit_s = conn.recv()
         except (EOFError, OSError):
             return
-        conn.send(("result", key, run_plan_job(body, limit_s)))
+        conn.send(("result", key, run_batch_job(body, limit_s)))
 
 
 @dataclass
@@ -645,8 +684,6 @@ class RayEngine:
             raise BatchError(
                 "--engine ray needs Ray: pip install 'proute[ray]' (or use --engine local)"
             ) from None
-        from service.planning import run_plan_job
-
         self._ray = ray
         if not ray.is_initialized():
             kwargs: dict[str, Any] = {}
@@ -654,7 +691,7 @@ class RayEngine:
                 cpus = self.workers or os.cpu_count() or 1
                 kwargs = {"num_cpus": cpus, "include_dashboard": False, "log_to_driver": False}
             try:
-                ray.init(address=self.address, **kwargs)
+                ray.init(address=self.address or "local", **kwargs)
             except (ConnectionError, TimeoutError, ValueError, RuntimeError) as exc:
                 where = self.address or "a local instance"
                 raise BatchError(f"Ray: cannot start or join {where}: {_first_line(exc)}") from None
@@ -662,7 +699,7 @@ class RayEngine:
         if self.workers is None:
             self.workers = max(1, int(ray.cluster_resources().get("CPU", 1)))
         # retries are the batch's own (module notes); one CPU per plan
-        self._task = ray.remote(num_cpus=1, max_retries=0, retry_exceptions=False)(run_plan_job)
+        self._task = ray.remote(num_cpus=1, max_retries=0, retry_exceptions=False)(run_batch_job)
 
     def free(self) -> int:
         assert self.workers is not None

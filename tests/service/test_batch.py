@@ -295,9 +295,9 @@ def test_time_limit_fails_the_requests_not_the_batch(
     args = ["batch", str(folder), "--out", str(out), "--seeds", "0-2", "--workers", "1"]
     assert main([*args, "--time-limit", "0.01", *SLOW]) == 4
     rows = _summary(out)
-    assert [r["status"] for r in rows] == ["failed"] * 3
+    assert [r["status"] for r in rows] == ["failed"] * 3, rows
     codes = {"planner_exhausted", "time_limit"} if grace_s < 5 else {"planner_exhausted"}
-    assert {r["error_code"] for r in rows} <= codes
+    assert {r["error_code"] for r in rows} <= codes, rows
     assert all(r["attempts"] == "1" for r in rows)  # a timeout is not retried
     assert list(out.glob("*.json")) == []
 
@@ -367,7 +367,7 @@ def _read_until_ok(proc: subprocess.Popen[str], count: int) -> list[str]:
 
 def _workers(engine: str, batch_pid: int) -> list[int]:
     """Worker processes of a batch: Ray titles a busy worker ``ray::<function>``."""
-    needle = b"ray::run_plan_job" if engine == "ray" else b"spawn_main"
+    needle = b"ray::run_batch_job" if engine == "ray" else b"spawn_main"
     return [pid for pid, cmd in _descendants(batch_pid).items() if needle in cmd]
 
 
