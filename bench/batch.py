@@ -168,8 +168,8 @@ def main() -> int:
     print(header + f"{'ok':>6}{'failed':>8}{'retried':>9}  same documents as x1")
     for name, r in results.items():
         same = "yes" if r["docs"] == base["docs"] and r["status"] == base["status"] else "NO"
-        start = "" if math.isnan(r["start"]) else f"{r['start']:.1f}"
-        cells = f"{name:<26}{r['wall']:>9.1f}{start:>18}{r['wall'] / base['wall']:>8.2f}"
+        started = "" if math.isnan(r["start"]) else f"{r['start']:.1f}"
+        cells = f"{name:<26}{r['wall']:>9.1f}{started:>18}{r['wall'] / base['wall']:>8.2f}"
         cells += f"{r['ok']:>6}{r['failed']:>8}{r['retried']:>9}"
         print(f"{cells}  {same} ({len(r['docs'])} documents)")
     if base["errors"]:

@@ -1056,7 +1056,7 @@ def add_batch_command(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "batch",
         help="plan many polygons x seeds x options into a folder (local processes or Ray)",
-        description=__doc__.splitlines()[0]
+        description="Plan many floors and parameter sweeps, locally or on Ray (README)."
         + f" Exit status: 0 all ok, {EXIT_INVALID} bad arguments, "
         f"{EXIT_PARTIAL} some requests failed (see summary.csv).",
     )
