@@ -165,15 +165,17 @@ def main() -> int:
     base = results["local x1"]
     print()
     header = f"{'configuration':<26}{'wall s':>9}{'of which start s':>18}{'vs x1':>8}"
-    print(header + f"{'ok':>6}{'failed':>8}{'retried':>9}  same documents as x1")
+    print(header + f"{'ok':>6}{'failed':>8}{'retried':>9}  documents equal to x1's")
     for name, r in results.items():
-        same = "yes" if r["docs"] == base["docs"] and r["status"] == base["status"] else "NO"
+        both = set(r["docs"]) & set(base["docs"])  # ok in both runs
+        equal = sum(r["docs"][k] == base["docs"][k] for k in both)
         started = "" if math.isnan(r["start"]) else f"{r['start']:.1f}"
         cells = f"{name:<26}{r['wall']:>9.1f}{started:>18}{r['wall'] / base['wall']:>8.2f}"
         cells += f"{r['ok']:>6}{r['failed']:>8}{r['retried']:>9}"
-        print(f"{cells}  {same} ({len(r['docs'])} documents)")
-    if base["errors"]:
-        print("failed in local x1: " + "; ".join(base["errors"]))
+        print(f"{cells}  {equal}/{len(both)} ok in both")
+    for name, r in results.items():
+        if r["errors"]:
+            print(f"failed in {name}: " + "; ".join(r["errors"]))
     ray_rows = [k for k in results if k.startswith("ray")]
     if ray_rows:
         ray_r, local2 = results[ray_rows[0]], results["local x2"]
