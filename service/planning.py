@@ -355,11 +355,11 @@ def run_plan_job(
     use_alarm = threading.current_thread() is threading.main_thread() and hasattr(
         signal, "setitimer"
     )
-    previous = None
-    if use_alarm:
-        previous = signal.signal(signal.SIGALRM, _on_alarm)
-        signal.setitimer(signal.ITIMER_REAL, hard_limit_s)
+    previous = signal.getsignal(signal.SIGALRM) if use_alarm else None
     try:
+        if use_alarm:  # armed inside the try: a short limit may fire before the next line
+            signal.signal(signal.SIGALRM, _on_alarm)
+            signal.setitimer(signal.ITIMER_REAL, hard_limit_s)
         if sink is not None:
             _current_cancel = sink.cancel_path
             sink({"stage": "rrt", "progress": 0.0, "stages_done": []})  # pid, cancel check
