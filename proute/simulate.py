@@ -758,7 +758,7 @@ class _Tally:
         self.guards.append(new_guard)
         self.intruders.append(x_new)
 
-    def result(self, strategy: str, start_rule: str) -> SimulationResult:
+    def result(self, strategy: str, start_rule: str | None) -> SimulationResult:
         """The run's :class:`SimulationResult`."""
         return SimulationResult(
             strategy=strategy,

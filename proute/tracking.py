@@ -1229,19 +1229,21 @@ def _feasible_start(
             )
     if strict:
         raise failure
-    best = _scan_margin(ctx, x0, vis, rho)
-    if best is None:
+    found = _scan_margin(ctx, x0, vis, rho)
+    if found is None:
         raise NoFeasibleStart(
             f"no route point sees the intruder at {x0.tolist()}",
             intruder=x0.tolist(),
             constraint="visibility",
         )
-    phi, _, edge, t, binding = best
+    phi, _, edge, t, binding = found
     if phi >= -env.eps:
         return edge, t, "margin"
     reps = ctx.route.representatives
-    pair = None if binding is None else ctx.pairs[binding[0]]
-    served = None if pair is None else reps[pair.i if binding[1] == 0 else pair.j]
+    pair = served = None
+    if binding is not None:
+        pair = ctx.pairs[binding[0]]
+        served = reps[pair.i if binding[1] == 0 else pair.j]
     raise NoFeasibleStart(
         f"no route point that sees the intruder at {x0.tolist()} can reach every "
         "representative before the intruder reaches its region "
