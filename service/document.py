@@ -130,7 +130,8 @@ def finish_document(
     include
         ``PlanRequest.include``.
     """
-    doc["summary"] = plan_summary(doc)
+    # merged into what the library put there (summary.unguarded of a robot footprint)
+    doc["summary"] = {**plan_summary(doc), **(doc.get("summary") or {})}
     warning = lonlat_warning(ring)
     if warning is not None:
         doc.setdefault("warnings", []).append(warning)

@@ -140,7 +140,9 @@ def test_zero_radius_gives_todays_plan_byte_for_byte() -> None:
     base = {"polygon": COMB, "seed": 11, "refine": {"enabled": False}}
     today = _untimed(plan_document(base))
     assert _untimed(plan_document({**base, "robot_radius": 0.0})) == today
-    assert b'"summary"' not in today and b'"robot_radius"' not in today
+    # a point guard's document has no footprint parts (the service's summary has no
+    # `unguarded`, the document no `robot_radius`)
+    assert b'"unguarded"' not in today and b'"robot_radius"' not in today
     a, b = plan(COMB, seed=4), plan(COMB, seed=4, robot_radius=0.0)
     assert _untimed(a.to_dict()) == _untimed(b.to_dict())
 

@@ -54,8 +54,10 @@ class StageDone(BaseModel):
 class JobPublic(BaseModel):
     """A plan job (GET /jobs/{job_id})."""
 
-    job_id: str
-    status: Literal["queued", "running", "done", "failed", "cancelled"]
+    job_id: str = Field(description="The id POST /plan answered (202, Location header).")
+    status: Literal["queued", "running", "done", "failed", "cancelled"] = Field(
+        description="Where the job is: queued, running, or one of the final three."
+    )
     stage: str | None = Field(
         description='The stage now running ("rrt", "simplified", "refined", "game", '
         '"guard_start", "finish"); null unless running.'
@@ -63,7 +65,7 @@ class JobPublic(BaseModel):
     progress: float = Field(
         ge=0, le=1, description="Share of the work done, monotone; 1 when done."
     )
-    stages_done: list[StageDone]
+    stages_done: list[StageDone] = Field(description="The stages finished so far, in order.")
     plan_id: str | None = Field(description="GET /plans/{plan_id} once done.")
     error: dict[str, Any] | None = Field(
         description="When failed: the body a synchronous POST /plan would have answered."
@@ -73,9 +75,9 @@ class JobPublic(BaseModel):
     started: str | None = Field(description="When a replica first started it.")
     finished: str | None = Field(description="When it reached its final status.")
     attempts: int = Field(description="Runs so far (one more after each lost replica).")
-    max_attempts: int
+    max_attempts: int = Field(description="Runs allowed before the job is failed.")
     replica: str | None = Field(description="The replica that runs (or last ran) it.")
-    cancel_requested: bool
+    cancel_requested: bool = Field(description="DELETE was asked; the worker is stopping.")
 
 
 async def _job(store: PlanStore, job_id: str) -> dict[str, Any]:

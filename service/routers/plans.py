@@ -47,14 +47,14 @@ class JobAccepted(BaseModel):
 class PlanEntry(BaseModel):
     """One stored plan in GET /plans."""
 
-    plan_id: str
+    plan_id: str = Field(description="GET /plans/{plan_id} returns the document.")
     created: float = Field(description="Unix time (seconds) the plan was stored.")
 
 
 class PlanPage(BaseModel):
     """A page of GET /plans, in ascending plan_id order."""
 
-    plans: list[PlanEntry]
+    plans: list[PlanEntry] = Field(description="At most ``limit`` plans after ``after``.")
     next: str | None = Field(description="Pass as ``after`` for the next page; null at the end.")
 
 

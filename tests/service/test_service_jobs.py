@@ -36,8 +36,15 @@ MEDIUM: dict[str, Any] = {
     "seed": 1,
     "refine": {"enabled": True, "time_limit_s": 20, "max_iterations": 1000},
 }
-#: A job of 10-20 s on this machine (comb, 64 vertices), long enough to cancel or to kill.
-LONG: dict[str, Any] = {**MEDIUM, "polygon": comb(16)}
+#: A job of 10-20 s on this machine, long enough to cancel or to kill: the 64-vertex comb
+#: with the pursuit game on a grid of ~2000 squares (side 0.278; the game took 9.9 of 13.3 s
+#: on an idle machine). Without the game the plan took 3.3 s once the refiner and the
+#: geometry got faster (issue 15), and the disconnect test's 4 s client timeout never fired.
+LONG: dict[str, Any] = {
+    **MEDIUM,
+    "polygon": comb(16),
+    "game": {"enabled": True, "resolution": 0.278},
+}
 SECRET = "s3cret-shared-by-every-replica"
 _REPLICA = itertools.count()
 
