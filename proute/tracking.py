@@ -2224,41 +2224,10 @@ def warm_up() -> None:
         *edges,
         np.zeros(1, dtype=bool),
     )
-    _urgent_kernel(
-        floats,
-        floats,
-        0.5,
-        1.0,
-        1e-9,
-        1.0,
-        ints,
-        ints,
-        ints,
-        ints + 1,
-        ints,
-        floats,
-        floats,
-        floats,
-        ints,
-    )
-    _margin_kernel(
-        floats,
-        floats,
-        1.0,
-        1e-9,
-        1.0,
-        1,
-        ints * 0,
-        ints,
-        ints,
-        ints,
-        ints + 1,
-        ints,
-        floats,
-        floats,
-        floats,
-        ints,
-    )
+    # one table row: pair, end, lo, hi, ids, core, far, base, step (urgent_table's layout)
+    table = (ints, ints, ints, ints + 1, ints, floats, floats, floats, ints)
+    _urgent_kernel(floats, floats, 0.5, 1.0, 1e-9, 1.0, *table)
+    _margin_kernel(floats, floats, 1.0, 1e-9, 1.0, 1, ints * 0, *table)
 
 
 # --------------------------------------------------------------------------- state
