@@ -15,6 +15,7 @@ import select
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -371,6 +372,21 @@ def _workers(engine: str, batch_pid: int) -> list[int]:
     return [pid for pid, cmd in _descendants(batch_pid).items() if needle in cmd]
 
 
+def _busy_worker(engine: str, proc: subprocess.Popen[str], within_s: float = 30.0) -> int:
+    """A worker of the running batch, polled for: a Ray worker is titled
+    ``ray::run_batch_job`` only while it runs a task, so a single look between two tasks
+    found none (seen in CI once the plans got faster)."""
+    deadline = time.monotonic() + within_s
+    while time.monotonic() < deadline:
+        found = _workers(engine, proc.pid)
+        if found:
+            return found[0]
+        if proc.poll() is not None:
+            break
+        time.sleep(0.02)
+    pytest.fail(f"no busy {engine} worker found below the batch process within {within_s} s")
+
+
 ENGINES = [
     pytest.param("local", id="local"),
     pytest.param("ray", id="ray", marks=needs_ray),
@@ -390,9 +406,8 @@ def test_killed_worker_costs_only_its_request(good_folder: Path, engine: str) ->
     with _start(good_folder, out, engine) as proc:
         try:
             _read_until_ok(proc, 1)
-            busy = _workers(engine, proc.pid)
-            assert busy, f"no {engine} worker found below the batch process"
-            os.kill(busy[0], signal.SIGKILL)
+            busy = _busy_worker(engine, proc)
+            os.kill(busy, signal.SIGKILL)
             _, err = proc.communicate(timeout=240)
         finally:
             proc.kill()
