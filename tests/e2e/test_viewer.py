@@ -152,10 +152,21 @@ def _load_and_plan(page: Any, base_url: str, example: str, *, refine: bool) -> d
     seen = page.evaluate("window.seenProgress")
     values = [v for _, v in seen]
     assert values == sorted(values) and page.eval_on_selector("#progress-bar", "b => b.value") == 1
-    if refine:
-        assert "refined" in {s for s, _ in seen}, seen  # the refiner's stage was shown
+    # The page shows the stage of each job poll (every 250 ms), so which stages it catches
+    # depends on the machine's speed: a fast one plans the comb between two polls. What must
+    # hold on any machine: the stages shown come in the pipeline's order, and the plan's
+    # stage table lists every stage, the refiner's included when it ran.
+    order = ["queued", "rrt", "pruned", "simplified", "refined", "done"]
+    shown = [s for s, _ in seen]
+    assert set(shown) <= set(order) and shown == sorted(shown, key=order.index), seen
+    assert shown[0] == "queued" and shown[-1] == "done", seen
     plan_id = page.inner_text("#plan-id").strip()
-    return httpx.get(f"{base_url}/plans/{plan_id}", timeout=30).json()
+    doc = httpx.get(f"{base_url}/plans/{plan_id}", timeout=30).json()
+    names = [stage["name"] for stage in doc["stages"]]
+    assert ("refined" in names) == refine, names
+    table = page.inner_text("#stage-table tbody")
+    assert all(name in table for name in names), table
+    return doc
 
 
 def _follow(page: Any, path: list[tuple[float, float]], step_length: float, steps: int) -> None:
