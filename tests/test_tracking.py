@@ -605,7 +605,7 @@ def test_move_stops_at_a_crossed_tree_vertex_and_selects_again(loss_plans: dict)
 
 
 def test_first_vertex_between() -> None:
-    from proute.tracking import _first_vertex_between
+    from proute.tracking.paths import _first_vertex_between
 
     cum = np.array([0.0, 1.0, 2.0, 3.0])
     assert _first_vertex_between(cum, 0.5, 2.5, 1e-9) == 1.0

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from proute.pipeline import plan
-from proute.tracking import TrackingContext, _pocket_distances_kernel
+from proute.tracking import TrackingContext
+from proute.tracking.kernels import _pocket_distances_kernel
 from tests.scenes import SCENES, SHARED_POLYGONS
 
 _SHARED = {

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from proute.pipeline import plan
-from proute.tracking import TrackingContext, _path_coordinate, _path_position
+from proute.tracking import TrackingContext
+from proute.tracking.paths import _path_coordinate, _path_position
 from tests.scenes import SCENES
 
 

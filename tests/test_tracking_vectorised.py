@@ -8,12 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from proute.tracking import (
-    TrackingContext,
-    _candidate_pairs,
-    _choose_urgent,
-    _choose_urgent_reference,
-)
+from proute.tracking import TrackingContext
+from proute.tracking.paths import _candidate_pairs
+from proute.tracking.rules import _choose_urgent, _choose_urgent_reference
 from tests.strategies import sample_points
 
 _PLANS = Path(__file__).parent / "data" / "tracking_losses.json"
