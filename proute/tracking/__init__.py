@@ -59,7 +59,7 @@ Let rho = v'/v_I and, for an end e of a pair (i, j), d_e(x) = d(x, R'_ij(p_e)).
    counterpart beyond x is its own second representative); a pair dropped because both
    its regions are empty is one along which v hides nothing. So Phi(x) >= 0 implies
    that x sees x_I. The step: among sampled route points within tree distance
-   v_g dt (:data:`_MARGIN_SAMPLES` per piece, the guard's own point included), go to the
+   v_g dt (:data:`~.rules._MARGIN_SAMPLES` per piece, the guard's own point included), go to the
    one that sees x_I(t+) with the largest Phi, ties to the shorter move, and move only
    for a gain of more than eps. *Progress*: while the intruder stands still Phi is a
    fixed function and every move raises it by more than eps, so no position repeats (no
@@ -106,7 +106,7 @@ Let rho = v'/v_I and, for an end e of a pair (i, j), d_e(x) = d(x, R'_ij(p_e)).
    need not see the rest of P (SPEC.md section 7 gives v'_ij = 0 to a pair with one
    empty region, while the other end's region is not empty), so the start is a route
    point in the kernel of P when the route meets it (it sees all of P), else the sampled
-   route point that sees x_I(0) and the largest area of P (:func:`_still_start`). With
+   route point that sees x_I(0) and the largest area of P (:func:`~.start._still_start`). With
    the nearest visible route point instead, a greedy intruder broke LOS at v_g = v' = 0
    on cgshop2025 simple-polygon_10_297edd18 (refined plan, seed 1, step 641) although
    the route meets the kernel.

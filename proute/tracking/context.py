@@ -59,7 +59,7 @@ _DISTANCE_CACHE = 64
 _POCKETS_MEMO = 4096
 
 
-#: :meth:`TrackingContext.urgent_table`: the flat rows of :func:`_urgent_kernel` (pair,
+#: :meth:`TrackingContext.urgent_table`: the flat rows of :func:`~.kernels._urgent_kernel` (pair,
 #: end, lo, hi, ids, core, far, base, step), arrays.
 _UrgentTable = tuple[NDArray[Any], ...]
 
@@ -363,10 +363,10 @@ class TrackingContext:
         return float(min((distances[m] for m in ids), default=math.inf))
 
     def urgent_table(self, edge: int | None, candidates: tuple[int, ...]) -> _UrgentTable:
-        """The rows of :func:`_urgent_kernel` for a guard on ``edge`` (None: edgeless).
+        """The rows of :func:`~.kernels._urgent_kernel` for a guard on ``edge`` (None: edgeless).
 
-        One row per (candidate, end), in the order of :func:`_choose_urgent_reference`'s
-        loops. :func:`_path_coordinate` splits on which ends of the edge lie on the pair
+        One row per (candidate, end), in the order of :func:`~.rules._choose_urgent_reference`'s
+        loops. :func:`~.paths._path_coordinate` splits on which ends of the edge lie on the pair
         path; that depends on (edge, pair) only, so it is decided here and the kernel does
         only the arithmetic ``cum[ka] + (+-t) * length``, the same operations, hence the
         same floats. Memoised per (edge, candidate tuple): a route has a few per edge.
