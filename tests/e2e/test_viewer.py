@@ -49,6 +49,18 @@ TRACK_DT = 0.1
 
 @pytest.fixture(scope="module")
 def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    """A uvicorn on a fresh SQLite store, started once numba's kernel cache is warm.
+
+    The server's start-up warms every planning worker (``PlanningPool.warm_up``, which
+    runs :func:`service.planning.ping`) within a fixed 60 s; on a fresh clone each worker
+    compiles the kernels cold, and under load that missed the bound (the module, first in
+    the suite, had 14 setup errors in one run). The same warm-up here, in the test
+    process, writes numba's on-disk cache first, so the server and its workers only load
+    it (~0.2 s); ``running_server`` then waits on ``/readyz`` with its own generous bound.
+    """
+    from service.planning import ping
+
+    ping()
     with running_server(tmp_path_factory.mktemp("e2e-store") / "proute.db") as server:
         yield server
 
