@@ -120,11 +120,9 @@ def create_app(settings: Settings | None = None) -> ProuteApp:
         app.state.runner = runner
         try:
             await pool.warm_up()
-            tracking = track._tracking_module()
-            if tracking is not None:
-                # the step's compiled kernels, before the first /track (numba's cache
-                # makes this a load after the first start on a machine)
-                await run_in_threadpool(tracking.warm_up)
+            # the step's compiled kernels, before the first /track (numba's cache
+            # makes this a load after the first start on a machine)
+            await run_in_threadpool(track._tracking_module().warm_up)
             runner.start()
             logger.info(
                 "proute service ready",

@@ -33,7 +33,6 @@ from service.logs import REQUEST_ID_KEY, current_request_id
 
 __all__ = [
     "BodyTooLarge",
-    "NotImplementedYet",
     "PlanNotFound",
     "QueueFull",
     "RetryLater",
@@ -104,13 +103,6 @@ class WorkerFailed(ServiceError):
 
     default_code = "worker_failed"
     status_code = 500
-
-
-class NotImplementedYet(ServiceError):
-    """A documented feature whose library part has not landed yet."""
-
-    default_code = "not_implemented"
-    status_code = 501
 
 
 #: Library codes whose status is not the 422 of their class.

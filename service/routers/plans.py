@@ -16,7 +16,7 @@ from starlette.concurrency import run_in_threadpool
 from proute.errors import InvalidOption
 from service.contexts import ContextCache
 from service.deps import get_cache, get_pool, get_runner, get_settings, get_store
-from service.errors import NotImplementedYet, PlanNotFound, TooManyVertices
+from service.errors import PlanNotFound, TooManyVertices
 from service.jobs import JobRunner, LocalRun, new_plan_id, remote_error
 from service.planning import with_plan_id
 from service.schemas import ErrorResponse, PlanPublic, PlanRequest
@@ -202,7 +202,6 @@ async def delete_plan(
     responses={
         200: {"content": {"image/svg+xml": {}}, "description": "SVG picture of the plan"},
         **_ERRORS,
-        501: {"model": ErrorResponse},
     },
     response_class=Response,
     summary="SVG picture of a stored plan",
@@ -211,12 +210,8 @@ async def get_plan_svg(
     plan_id: PlanIdPath, store: Annotated[PlanStore, Depends(get_store)]
 ) -> Response:
     """Polygon, essential cuts, route, representatives, worst pair (``proute.render``)."""
+    from proute.render import plan_svg  # lazy: only this route draws
+
     raw = await _stored(store, plan_id)
-    try:
-        from proute.render import plan_svg
-    except ImportError:
-        raise NotImplementedYet(
-            "SVG rendering (proute.render.plan_svg) has not landed in this build yet"
-        ) from None
     svg = await run_in_threadpool(plan_svg, json.loads(raw))
     return Response(svg, media_type="image/svg+xml")

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Coroutine
+from types import ModuleType
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Request, Response
@@ -56,7 +57,6 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from proute.errors import InvalidOption, InvalidState, NoFeasibleStart, OutsidePolygon
 from service.contexts import ContextCache, game_policy
 from service.deps import get_cache, get_signer
-from service.errors import NotImplementedYet
 from service.logs import REQUEST_ID_KEY, log_access, request_id, reset_request_id, set_request_id
 from service.planning import finite
 from service.schemas import ErrorResponse, TrackRequest, TrackResponse
@@ -65,23 +65,24 @@ from service.state import StateSigner
 __all__ = ["LeanTrack", "router"]
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
-    code: {"model": ErrorResponse} for code in (404, 409, 413, 422, 501)
+    code: {"model": ErrorResponse} for code in (404, 409, 413, 422)
 }
 
-_TRACKING: Any = None
+_TRACKING: ModuleType | None = None
 
 
-def _tracking_module() -> Any:
-    """``proute.tracking``, or None when it has not landed in this build.
+def _tracking_module() -> ModuleType:
+    """``proute.tracking``, imported on the first call.
 
-    Only a positive answer is remembered (the module cannot disappear once imported);
-    the import machinery is not consulted again on the hot path.
+    Lazy on purpose: the import costs about a second (scipy's csgraph, the compiled
+    kernels' module) that importing the app need not pay; once imported it is kept here,
+    so the hot path does not consult the import machinery again.
     """
     global _TRACKING
     if _TRACKING is None:
-        from service.planning import _optional_module
+        from proute import tracking
 
-        _TRACKING = _optional_module("proute.tracking")
+        _TRACKING = tracking
     return _TRACKING
 
 
@@ -95,8 +96,6 @@ async def _track(body: TrackRequest, cache: ContextCache, signer: StateSigner) -
         return await _track_game(body, entry.document, cache, signer)
     library_state = None if body.state is None else signer.verify(body.plan_id, body.state)
     tracking = _tracking_module()
-    if tracking is None:
-        raise NotImplementedYet("tracking (proute.tracking) has not landed in this build yet")
     if entry.context is None:
         entry = await cache.get(body.plan_id, with_context=True)
     if library_state is None:
