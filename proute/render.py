@@ -1,11 +1,13 @@
 """SVG pictures of plan documents and simulated trajectories (no matplotlib).
 
 :func:`plan_svg` draws the plan document of API.md (the JSON of ``POST /plan``, also served
-as ``GET /plans/{id}/svg``); :func:`trajectories_svg` draws a guard/intruder simulation.
+as ``GET /plans/{id}/svg``); :func:`trajectories_svg` draws a guard/intruder simulation
+(the only simulation picture: ``proute simulate --svg`` uses it too). Each picture is
+built layer by layer, one small function per layer, bottom to top.
 Both return plain SVG text and are pure functions of their arguments: everything drawn
-comes from the document, except two derived layers recomputed from the polygon when the
-geometry modules are available (star regions R(v), SPEC.md section 2, and the worst
-pair's regions R'_ij, SPEC.md section 7). A failure there only omits that layer.
+comes from the document, except two derived layers recomputed from the polygon (star
+regions R(v), SPEC.md section 2, and the worst pair's regions R'_ij, SPEC.md section 7).
+A failure there (a hand-made document the geometry refuses) only omits that layer.
 
 World coordinates are mapped to pixels here (y flipped: SVG's y grows downward), so
 stroke widths, marker sizes and fonts are in pixels and stay readable whatever the
@@ -20,7 +22,7 @@ The palette is Okabe and Ito's colour-blind-safe set; shapes differ as well as c
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 from xml.sax.saxutils import escape, quoteattr
@@ -429,7 +431,7 @@ def _environment(polygon: FloatArray) -> tuple[Any, Any] | None:
         from proute.geometry import Environment
 
         env = Environment(polygon.tolist())
-    except Exception:  # geometry unavailable or a polygon it refuses: skip derived layers
+    except Exception:  # a hand-made polygon the geometry refuses: skip the derived layers
         return None
     n = len(polygon)
     if env.n != n:
@@ -449,7 +451,7 @@ def _star_regions(env_map: tuple[Any, Any] | None, reflex: Sequence[int]) -> lis
     for k in reflex:
         try:
             ring = _ring_array(env.star_region(to_env(k)))
-        except Exception:  # star regions not implemented yet, or a degenerate vertex
+        except Exception:  # a degenerate vertex of a hand-made document: omit its R(v)
             continue
         if len(ring) >= 3:
             out.append((int(k), ring))
@@ -492,24 +494,14 @@ def _computed_worst_regions(
                 if len(ring) >= 3:
                     out.append((side, ring))
         return out
-    except Exception:  # speeds/shadows unavailable or failing: omit the regions only
+    except Exception:  # pair_regions failing on a hand-made document: omit the regions only
         return []
 
 
 def _union_rings(union: Any) -> list[FloatArray]:
-    """The pocket rings of a shadow union R'.
-
-    Accepts both shapes the union has had while SPEC.md section 4 was being built:
-    ``.pockets`` (a tuple of Pockets), or ``.u_side``/``.w_side`` Pockets, or ``.u``/``.w``
-    shadows with a ``.pocket`` each.
-    """
-    pockets = getattr(union, "pockets", None)
-    if pockets is None:
-        pockets = [getattr(union, "u_side", None), getattr(union, "w_side", None)]
-        if all(p is None for p in pockets):
-            shadows = [getattr(union, "u", None), getattr(union, "w", None)]
-            pockets = [getattr(sh, "pocket", None) for sh in shadows]
-    return [_ring_array(p.ring) for p in pockets if p is not None]
+    """The pocket rings of a shadow union R' (:class:`proute.geometry.shadows.ShadowUnion`,
+    SPEC.md section 4): at most one pocket per side."""
+    return [_ring_array(pocket.ring) for pocket in union.pockets]
 
 
 def _select_route(doc: Mapping[str, Any], stage: str | None) -> tuple[Mapping[str, Any], bool]:
@@ -581,6 +573,320 @@ def _polygon_element(canvas: _Canvas, ring: Any) -> str:
     )
 
 
+@dataclass(frozen=True)
+class _PlanScene:
+    """What :func:`plan_svg` draws, read from the plan document once.
+
+    The layer functions below each draw one part of it; :func:`plan_svg` stacks them
+    bottom to top (regions under cuts under the route, labels on top).
+    """
+
+    polygon: FloatArray
+    vertices: FloatArray
+    edges: list[tuple[int, ...]]
+    representatives: list[Mapping[str, Any]]
+    cuts: list[Mapping[str, Any]]
+    coverage: dict[Any, Any]
+    reflex: list[int]
+    speeds: Mapping[str, Any]
+    worst_pair: tuple[int, int] | None
+    stars: list[tuple[int, Any]]
+    regions: list[tuple[str, FloatArray]]
+
+    @property
+    def dense(self) -> bool:
+        """Whether the tree is big enough to draw thinner (over 200 vertices)."""
+        return len(self.vertices) > 200
+
+
+def _read_plan(
+    doc: Mapping[str, Any],
+    route_doc: Mapping[str, Any],
+    is_final: bool,
+    *,
+    show_star_regions: bool,
+    worst_regions: Sequence[Ring] | None,
+) -> _PlanScene:
+    """The :class:`_PlanScene` of ``doc`` drawing ``route_doc`` (see :func:`plan_svg`)."""
+    polygon = _ring_array(doc["polygon"])
+    vertices = np.asarray(route_doc.get("vertices", []), dtype=float).reshape(-1, 2)
+    edges = [tuple(int(a) for a in e) for e in route_doc.get("edges", [])]
+    representatives = list(route_doc.get("representatives", []))
+    cuts = list(doc.get("essential_cuts", []))
+    # Coverage indices refer to the final route; a stage's own route may carry its own.
+    if is_final:
+        coverage = {c.get("id"): c.get("vertex") for c in cuts if c.get("vertex") is not None}
+    else:
+        coverage = {int(k): v for k, v in (route_doc.get("coverage") or {}).items()}
+    reflex = [int(k) for k in doc.get("reflex_vertices", [])]
+    speeds = doc.get("speeds") or {}
+    worst = speeds.get("worst_pair") if is_final else None
+    worst_pair = (int(worst[0]), int(worst[1])) if worst is not None else None
+    if worst_pair is not None and max(worst_pair) >= len(representatives):
+        worst_pair = None
+
+    env_map = _environment(polygon) if (show_star_regions or worst_regions is None) else None
+    stars = _star_regions(env_map, reflex) if show_star_regions else []
+    regions: list[tuple[str, FloatArray]] = []
+    if worst_pair is not None:
+        if worst_regions is not None:
+            regions = [("ij", _ring_array(r)) for r in worst_regions if len(r) >= 3]
+        else:
+            regions = _computed_worst_regions(env_map, doc, route_doc, worst_pair)
+    return _PlanScene(
+        polygon=polygon,
+        vertices=vertices,
+        edges=edges,
+        representatives=representatives,
+        cuts=cuts,
+        coverage=coverage,
+        reflex=reflex,
+        speeds=speeds,
+        worst_pair=worst_pair,
+        stars=stars,
+        regions=regions,
+    )
+
+
+def _plan_legend(scene: _PlanScene) -> list[_LegendEntry]:
+    """The legend's entries: one per layer the picture actually holds."""
+    entries = [
+        _LegendEntry("polygon P", "area", PALETTE["polygon_edge"], PALETTE["polygon_fill"]),
+    ]
+    if scene.reflex:
+        entries.append(_LegendEntry("reflex vertex", "diamond", PALETTE["reflex"]))
+    if scene.stars:
+        entries.append(
+            _LegendEntry("star region R(v)", "area", PALETTE["star_region"], opacity=0.15)
+        )
+    if scene.cuts:
+        entries.append(_LegendEntry("essential cut", "dash", PALETTE["cut"]))
+    entries.append(_LegendEntry("route edge", "line", PALETTE["route"]))
+    if len(scene.vertices):
+        entries.append(_LegendEntry("route vertex", "dot", PALETTE["route"]))
+    if scene.coverage:
+        entries.append(_LegendEntry("coverage point", "square", PALETTE["cut"]))
+    if scene.representatives:
+        entries.append(_LegendEntry("representative p(v)", "circle", PALETTE["representative"]))
+    if scene.worst_pair is not None:
+        entries.append(_LegendEntry("worst pair p_i, p_j", "ring", PALETTE["worst"]))
+    sides = {side for side, _ in scene.regions}
+    if "ij" in sides:
+        entries.append(
+            _LegendEntry("R′ regions of the worst pair", "area", PALETTE["worst"], _HATCH_URL["ij"])
+        )
+    if "i" in sides:
+        entries.append(_LegendEntry("R′ij(p_i)", "area", PALETTE["worst"], _HATCH_URL["i"]))
+    if "j" in sides:
+        entries.append(_LegendEntry("R′ij(p_j)", "area", PALETTE["worst_j"], _HATCH_URL["j"]))
+    return entries
+
+
+def _group(group_id: str, elements: Iterable[str]) -> list[str]:
+    """``<g id=...>`` around ``elements`` (an empty group is still drawn: tests count them)."""
+    return [f'<g id="{group_id}">', *elements, "</g>"]
+
+
+def _regions_layer(canvas: _Canvas, scene: _PlanScene) -> list[str]:
+    """Star regions R(v) (SPEC.md section 2), then the worst pair's R'_ij (section 7)."""
+    stars = (
+        _el(
+            "polygon",
+            class_="star-region",
+            data_reflex_vertex=k,
+            points=canvas.points_attr(ring),
+            fill=PALETTE["star_region"],
+            fill_opacity=0.12,
+            stroke=PALETTE["star_region"],
+            stroke_opacity=0.5,
+            stroke_width=canvas.u(0.8),
+        )
+        for k, ring in scene.stars
+    )
+    worst = (
+        _el(
+            "polygon",
+            class_="worst-region",
+            data_side=side,
+            points=canvas.points_attr(ring),
+            fill=f"url(#{_HATCH[side]})",
+            stroke=PALETTE["worst_j"] if side == "j" else PALETTE["worst"],
+            stroke_width=canvas.u(1.4),
+        )
+        for side, ring in scene.regions
+    )
+    return [
+        *_group("star-regions", stars),
+        _hatch_defs(canvas),
+        *_group("worst-regions", worst),
+    ]
+
+
+def _cuts_layer(canvas: _Canvas, scene: _PlanScene) -> tuple[list[str], list[str]]:
+    """The essential cuts (dashed) and their labels ``c<id>`` (drawn later, on top)."""
+    u = canvas.unit
+    lines: list[str] = []
+    labels: list[str] = []
+    centre = canvas.px(scene.polygon.mean(axis=0))
+    for cut in scene.cuts:
+        (ax, ay), (bx, by) = (canvas.px(p) for p in cut["segment"])
+        lines.append(
+            _el(
+                "line",
+                class_="essential-cut",
+                data_id=cut.get("id"),
+                data_reflex_vertex=cut.get("reflex_vertex"),
+                data_kind=cut.get("kind"),
+                x1=f"{ax:.2f}",
+                y1=f"{ay:.2f}",
+                x2=f"{bx:.2f}",
+                y2=f"{by:.2f}",
+                stroke=PALETTE["cut"],
+                stroke_width=canvas.u(2.6),
+                stroke_dasharray=f"{6 * u:.2f} {4 * u:.2f}",
+                stroke_linecap="round",
+            )
+        )
+        # Label a quarter along from the reflex vertex, beside the cut (the middle often
+        # holds the coverage point), on the side away from the polygon's centre.
+        lx, ly = ax + 0.25 * (bx - ax), ay + 0.25 * (by - ay)
+        nx, ny = _label_offset(canvas, (ax, ay), (bx, by), centre)
+        labels.append(
+            _label(
+                canvas,
+                lx + nx,
+                ly + ny,
+                f"c{cut.get('id')}",
+                class_="cut-label",
+                fill=PALETTE["text"],
+            )
+        )
+    return _group("essential-cuts", lines), labels
+
+
+def _route_edges(canvas: _Canvas, scene: _PlanScene) -> list[str]:
+    """The tree's edges (thinner for a dense tree)."""
+    lines = []
+    for a, b in scene.edges:
+        (ax, ay), (bx, by) = canvas.px(scene.vertices[a]), canvas.px(scene.vertices[b])
+        lines.append(
+            _el(
+                "line",
+                class_="route-edge",
+                data_edge=f"{a}-{b}",
+                x1=f"{ax:.2f}",
+                y1=f"{ay:.2f}",
+                x2=f"{bx:.2f}",
+                y2=f"{by:.2f}",
+                stroke=PALETTE["route"],
+                stroke_width=canvas.u(1.2 if scene.dense else 2.4),
+                stroke_linecap="round",
+            )
+        )
+    return _group("route-edges", lines)
+
+
+def _reflex_vertices(canvas: _Canvas, scene: _PlanScene) -> list[str]:
+    """The polygon's reflex vertices (hollow diamonds), above the route's edges."""
+    diamonds = (
+        _diamond(
+            canvas,
+            scene.polygon[k],
+            4.5,
+            class_="reflex-vertex",
+            data_index=k,
+            fill="#ffffff",
+            stroke=PALETTE["reflex"],
+            stroke_width=canvas.u(1.3),
+        )
+        for k in scene.reflex
+        if 0 <= k < len(scene.polygon)
+    )
+    return _group("reflex-vertices", diamonds)
+
+
+def _route_points(canvas: _Canvas, scene: _PlanScene) -> list[str]:
+    """Route vertices, coverage points (squares) and representatives p(v) (circles, §6)."""
+    vertices = scene.vertices
+    dots = (
+        _circle(
+            canvas,
+            point,
+            1.6 if scene.dense else 2.6,
+            class_="route-vertex",
+            data_index=k,
+            fill=PALETTE["route"],
+        )
+        for k, point in enumerate(vertices)
+    )
+    squares = (
+        _square(
+            canvas,
+            vertices[int(v)],
+            6.5,
+            class_="coverage-point",
+            data_cut=cut_id,
+            data_vertex=int(v),
+            fill=PALETTE["cut"],
+            stroke="#000000",
+            stroke_width=canvas.u(0.8),
+        )
+        for cut_id, v in scene.coverage.items()
+        if 0 <= int(v) < len(vertices)
+    )
+    return [
+        *_group("route-vertices", dots),
+        *_group("coverage-points", squares),
+        *_group("representatives", _representative_marks(canvas, scene)),
+    ]
+
+
+def _representative_marks(canvas: _Canvas, scene: _PlanScene) -> Iterator[str]:
+    """Each representative's circle; the worst pair's also get a ring around it (§7)."""
+    worst_pair = scene.worst_pair
+    for k, rep in enumerate(scene.representatives):
+        v = int(rep["vertex"])
+        if not 0 <= v < len(scene.vertices):
+            continue
+        is_worst = worst_pair is not None and k in worst_pair
+        if is_worst:
+            yield _circle(
+                canvas,
+                scene.vertices[v],
+                12.0,
+                class_="worst-marker",
+                fill="none",
+                stroke=PALETTE["worst"],
+                stroke_width=canvas.u(2.4),
+            )
+        yield _circle(
+            canvas,
+            scene.vertices[v],
+            5.0,
+            class_="representative worst" if is_worst else "representative",
+            data_index=k,
+            data_reflex_vertex=rep.get("reflex_vertex"),
+            data_cut=rep.get("cut"),
+            data_vertex=v,
+            fill=PALETTE["representative"],
+            stroke="#000000",
+            stroke_width=canvas.u(1.0),
+        )
+
+
+def _legend_layer(
+    canvas: _Canvas, ring: FloatArray, entries: Sequence[_LegendEntry], columns: int
+) -> list[str]:
+    """The footer: the legend in ``columns`` columns, then a scale bar under it."""
+    rows = math.ceil(len(entries) / columns)
+    span = float((ring.max(axis=0) - ring.min(axis=0)).max())
+    return [*_legend(canvas, entries, columns), *_scale_bar(canvas, span, rows)]
+
+
+#: Legend columns of both pictures.
+_LEGEND_COLUMNS = 3
+
+
 def plan_svg(
     doc: Mapping[str, Any],
     *,
@@ -627,259 +933,41 @@ def plan_svg(
     """
     if width <= 0:
         raise InvalidOption(f"width must be positive, got {width}", code="invalid_width")
-    polygon = _ring_array(doc["polygon"])
     route_doc, is_final = _select_route(doc, stage)
-    vertices = np.asarray(route_doc.get("vertices", []), dtype=float).reshape(-1, 2)
-    edges = [tuple(int(a) for a in e) for e in route_doc.get("edges", [])]
-    representatives = list(route_doc.get("representatives", []))
-    cuts = list(doc.get("essential_cuts", []))
-    # Coverage indices refer to the final route; a stage's own route may carry its own.
-    if is_final:
-        coverage = {c.get("id"): c.get("vertex") for c in cuts if c.get("vertex") is not None}
-    else:
-        coverage = {int(k): v for k, v in (route_doc.get("coverage") or {}).items()}
-    reflex = [int(k) for k in doc.get("reflex_vertices", [])]
-    speeds = doc.get("speeds") or {}
-    worst = speeds.get("worst_pair") if is_final else None
-    worst_pair = (int(worst[0]), int(worst[1])) if worst is not None else None
-    if worst_pair is not None and max(worst_pair) >= len(representatives):
-        worst_pair = None
-
-    env_map = _environment(polygon) if (show_star_regions or worst_regions is None) else None
-    stars = _star_regions(env_map, reflex) if show_star_regions else []
-    regions: list[tuple[str, FloatArray]] = []
-    if worst_pair is not None:
-        if worst_regions is not None:
-            regions = [("ij", _ring_array(r)) for r in worst_regions if len(r) >= 3]
-        else:
-            regions = _computed_worst_regions(env_map, doc, route_doc, worst_pair)
-
+    scene = _read_plan(
+        doc,
+        route_doc,
+        is_final,
+        show_star_regions=show_star_regions,
+        worst_regions=worst_regions,
+    )
     # Legend first: its row count sets the footer height.
-    entries = [
-        _LegendEntry("polygon P", "area", PALETTE["polygon_edge"], PALETTE["polygon_fill"]),
+    entries = _plan_legend(scene)
+    rows = math.ceil(len(entries) / _LEGEND_COLUMNS)
+    canvas = _Canvas.fit(scene.polygon, width, footer_rows=rows)
+    cuts, cut_labels = _cuts_layer(canvas, scene)
+    labels = list(cut_labels)
+    if scene.worst_pair is not None:
+        labels += _worst_annotation(
+            canvas,
+            scene.speeds,
+            scene.worst_pair,
+            scene.representatives,
+            scene.vertices,
+            scene.regions,
+        )
+    body = [
+        '<g id="drawing">',
+        _polygon_element(canvas, scene.polygon),
+        *_regions_layer(canvas, scene),
+        *cuts,
+        *_route_edges(canvas, scene),
+        *_reflex_vertices(canvas, scene),
+        *_route_points(canvas, scene),
+        *_group("labels", labels),
+        "</g>",
+        *_legend_layer(canvas, scene.polygon, entries, _LEGEND_COLUMNS),
     ]
-    if reflex:
-        entries.append(_LegendEntry("reflex vertex", "diamond", PALETTE["reflex"]))
-    if stars:
-        entries.append(
-            _LegendEntry("star region R(v)", "area", PALETTE["star_region"], opacity=0.15)
-        )
-    if cuts:
-        entries.append(_LegendEntry("essential cut", "dash", PALETTE["cut"]))
-    entries.append(_LegendEntry("route edge", "line", PALETTE["route"]))
-    if len(vertices):
-        entries.append(_LegendEntry("route vertex", "dot", PALETTE["route"]))
-    if coverage:
-        entries.append(_LegendEntry("coverage point", "square", PALETTE["cut"]))
-    if representatives:
-        entries.append(_LegendEntry("representative p(v)", "circle", PALETTE["representative"]))
-    if worst_pair is not None:
-        entries.append(_LegendEntry("worst pair p_i, p_j", "ring", PALETTE["worst"]))
-    if any(side == "ij" for side, _ in regions):
-        entries.append(
-            _LegendEntry("R′ regions of the worst pair", "area", PALETTE["worst"], _HATCH_URL["ij"])
-        )
-    if any(side == "i" for side, _ in regions):
-        entries.append(_LegendEntry("R′ij(p_i)", "area", PALETTE["worst"], _HATCH_URL["i"]))
-    if any(side == "j" for side, _ in regions):
-        entries.append(_LegendEntry("R′ij(p_j)", "area", PALETTE["worst_j"], _HATCH_URL["j"]))
-    columns = 3
-    rows = math.ceil(len(entries) / columns)
-
-    canvas = _Canvas.fit(polygon, width, footer_rows=rows)
-    u = canvas.unit
-    body: list[str] = ['<g id="drawing">']
-
-    body.append(_polygon_element(canvas, polygon))
-
-    body.append('<g id="star-regions">')
-    for k, ring in stars:
-        body.append(
-            _el(
-                "polygon",
-                class_="star-region",
-                data_reflex_vertex=k,
-                points=canvas.points_attr(ring),
-                fill=PALETTE["star_region"],
-                fill_opacity=0.12,
-                stroke=PALETTE["star_region"],
-                stroke_opacity=0.5,
-                stroke_width=canvas.u(0.8),
-            )
-        )
-    body.append("</g>")
-
-    body.append(_hatch_defs(canvas))
-    body.append('<g id="worst-regions">')
-    for side, ring in regions:
-        colour = PALETTE["worst_j"] if side == "j" else PALETTE["worst"]
-        body.append(
-            _el(
-                "polygon",
-                class_="worst-region",
-                data_side=side,
-                points=canvas.points_attr(ring),
-                fill=f"url(#{_HATCH[side]})",
-                stroke=colour,
-                stroke_width=canvas.u(1.4),
-            )
-        )
-    body.append("</g>")
-
-    body.append('<g id="essential-cuts">')
-    cut_labels: list[str] = []
-    centre = canvas.px(polygon.mean(axis=0))
-    for cut in cuts:
-        (ax, ay), (bx, by) = (canvas.px(p) for p in cut["segment"])
-        body.append(
-            _el(
-                "line",
-                class_="essential-cut",
-                data_id=cut.get("id"),
-                data_reflex_vertex=cut.get("reflex_vertex"),
-                data_kind=cut.get("kind"),
-                x1=f"{ax:.2f}",
-                y1=f"{ay:.2f}",
-                x2=f"{bx:.2f}",
-                y2=f"{by:.2f}",
-                stroke=PALETTE["cut"],
-                stroke_width=canvas.u(2.6),
-                stroke_dasharray=f"{6 * u:.2f} {4 * u:.2f}",
-                stroke_linecap="round",
-            )
-        )
-        # Label a quarter along from the reflex vertex, beside the cut (the middle often
-        # holds the coverage point), on the side away from the polygon's centre.
-        lx, ly = ax + 0.25 * (bx - ax), ay + 0.25 * (by - ay)
-        nx, ny = _label_offset(canvas, (ax, ay), (bx, by), centre)
-        cut_labels.append(
-            _label(
-                canvas,
-                lx + nx,
-                ly + ny,
-                f"c{cut.get('id')}",
-                class_="cut-label",
-                fill=PALETTE["text"],
-            )
-        )
-    body.append("</g>")
-
-    dense = len(vertices) > 200
-    body.append('<g id="route-edges">')
-    for a, b in edges:
-        (ax, ay), (bx, by) = canvas.px(vertices[a]), canvas.px(vertices[b])
-        body.append(
-            _el(
-                "line",
-                class_="route-edge",
-                data_edge=f"{a}-{b}",
-                x1=f"{ax:.2f}",
-                y1=f"{ay:.2f}",
-                x2=f"{bx:.2f}",
-                y2=f"{by:.2f}",
-                stroke=PALETTE["route"],
-                stroke_width=canvas.u(1.2 if dense else 2.4),
-                stroke_linecap="round",
-            )
-        )
-    body.append("</g>")
-
-    body.append('<g id="reflex-vertices">')
-    for k in reflex:
-        if 0 <= k < len(polygon):
-            body.append(
-                _diamond(
-                    canvas,
-                    polygon[k],
-                    4.5,
-                    class_="reflex-vertex",
-                    data_index=k,
-                    fill="#ffffff",
-                    stroke=PALETTE["reflex"],
-                    stroke_width=canvas.u(1.3),
-                )
-            )
-    body.append("</g>")
-
-    body.append('<g id="route-vertices">')
-    for k, point in enumerate(vertices):
-        body.append(
-            _circle(
-                canvas,
-                point,
-                1.6 if dense else 2.6,
-                class_="route-vertex",
-                data_index=k,
-                fill=PALETTE["route"],
-            )
-        )
-    body.append("</g>")
-
-    body.append('<g id="coverage-points">')
-    for cut_id, v in coverage.items():
-        if 0 <= int(v) < len(vertices):
-            body.append(
-                _square(
-                    canvas,
-                    vertices[int(v)],
-                    6.5,
-                    class_="coverage-point",
-                    data_cut=cut_id,
-                    data_vertex=int(v),
-                    fill=PALETTE["cut"],
-                    stroke="#000000",
-                    stroke_width=canvas.u(0.8),
-                )
-            )
-    body.append("</g>")
-
-    body.append('<g id="representatives">')
-    for k, rep in enumerate(representatives):
-        v = int(rep["vertex"])
-        if not 0 <= v < len(vertices):
-            continue
-        is_worst = worst_pair is not None and k in worst_pair
-        if is_worst:
-            body.append(
-                _circle(
-                    canvas,
-                    vertices[v],
-                    12.0,
-                    class_="worst-marker",
-                    fill="none",
-                    stroke=PALETTE["worst"],
-                    stroke_width=canvas.u(2.4),
-                )
-            )
-        body.append(
-            _circle(
-                canvas,
-                vertices[v],
-                5.0,
-                class_="representative worst" if is_worst else "representative",
-                data_index=k,
-                data_reflex_vertex=rep.get("reflex_vertex"),
-                data_cut=rep.get("cut"),
-                data_vertex=v,
-                fill=PALETTE["representative"],
-                stroke="#000000",
-                stroke_width=canvas.u(1.0),
-            )
-        )
-    body.append("</g>")
-
-    body.append('<g id="labels">')
-    body.extend(cut_labels)
-    if worst_pair is not None:
-        body.extend(
-            _worst_annotation(canvas, speeds, worst_pair, representatives, vertices, regions)
-        )
-    body.append("</g>")
-    body.append("</g>")
-
-    span = float((polygon.max(axis=0) - polygon.min(axis=0)).max())
-    body.extend(_legend(canvas, entries, columns))
-    body.extend(_scale_bar(canvas, span, rows))
     return _document(canvas, _title(doc, route_doc, stage), body, root_id="plan")
 
 
@@ -931,16 +1019,134 @@ def _worst_annotation(
 
 
 # ---------------------------------------------------------------------- trajectories
+def _route_polylines(canvas: _Canvas, route: Any) -> list[str]:
+    """The route under a simulation: one two-point ``<polyline>`` per tree edge.
+
+    Polylines, not the ``<line>`` of :func:`plan_svg`: the simulation picture draws every
+    path as a polyline (``proute simulate --svg`` has always counted one per edge).
+    """
+    vertices = np.asarray(route.vertices, dtype=float).reshape(-1, 2)
+    edges = np.asarray(route.edges, dtype=np.int64).reshape(-1, 2)
+    return _group(
+        "route",
+        (
+            _el(
+                "polyline",
+                class_="route-edge",
+                data_edge=f"{a}-{b}",
+                points=canvas.points_attr(vertices[[a, b]]),
+                fill="none",
+                stroke=PALETTE["representative"],
+                stroke_width=canvas.u(3),
+                stroke_opacity=0.6,
+                stroke_linecap="round",
+            )
+            for a, b in edges.tolist()
+        ),
+    )
+
+
+def _path_layer(
+    canvas: _Canvas, name: str, path: FloatArray, colour: str, *, dashed: bool
+) -> list[str]:
+    """One agent's trajectory: its polyline, start (filled) and end (hollow)."""
+    out = []
+    if len(path) >= 2:
+        out.append(
+            _el(
+                "polyline",
+                class_="path",
+                points=canvas.points_attr(path),
+                fill="none",
+                stroke=colour,
+                stroke_width=canvas.u(2.2),
+                stroke_linejoin="round",
+                stroke_dasharray=f"{6 * canvas.unit:.2f} {3 * canvas.unit:.2f}" if dashed else None,
+            )
+        )
+    if len(path):
+        out.append(
+            _circle(
+                canvas,
+                path[0],
+                4.5,
+                class_="start",
+                fill=colour,
+                stroke="#000000",
+                stroke_width=canvas.u(0.8),
+            )
+        )
+        out.append(
+            _circle(
+                canvas,
+                path[-1],
+                4.5,
+                class_="end",
+                fill="#ffffff",
+                stroke=colour,
+                stroke_width=canvas.u(2),
+            )
+        )
+    return _group(name, out)
+
+
+def _first_loss_layer(
+    canvas: _Canvas, guard: FloatArray, intruder: FloatArray, step: int
+) -> list[str]:
+    """The broken sight line at the first step without line of sight, and its label."""
+    (gx, gy), (ix, iy) = canvas.px(guard), canvas.px(intruder)
+    out = [
+        _el(
+            "line",
+            class_="lost-sight",
+            x1=f"{gx:.2f}",
+            y1=f"{gy:.2f}",
+            x2=f"{ix:.2f}",
+            y2=f"{iy:.2f}",
+            stroke="#000000",
+            stroke_width=canvas.u(1.2),
+            stroke_dasharray=f"{2 * canvas.unit:.2f} {3 * canvas.unit:.2f}",
+        )
+    ]
+    out += (
+        _circle(
+            canvas,
+            point,
+            8.0,
+            class_="loss-marker",
+            fill="none",
+            stroke="#000000",
+            stroke_width=canvas.u(2),
+        )
+        for point in (guard, intruder)
+    )
+    out.append(
+        _label(
+            canvas,
+            (gx + ix) / 2,
+            (gy + iy) / 2 - 6 * canvas.unit,
+            f"first loss at step {step}",
+            text_anchor="middle",
+        )
+    )
+    return _group("first-loss", out)
+
+
 def trajectories_svg(
     polygon: Ring | FloatArray,
     guard_path: Ring | FloatArray,
     intruder_path: Ring | FloatArray,
     first_loss: int | None = None,
     *,
+    route: Any = None,
     width: int = 800,
     title: str | None = None,
 ) -> str:
-    """An SVG picture of a simulated guard and intruder (for the simulator).
+    """An SVG picture of a simulated guard and intruder (SPEC.md section 10).
+
+    The one simulation picture: ``proute simulate --svg`` draws a
+    :class:`proute.simulate.SimulationResult` with it (``first_loss`` its
+    ``first_loss["step"]``, ``route`` the tracking context's route).
 
     Parameters
     ----------
@@ -951,6 +1157,9 @@ def trajectories_svg(
     first_loss
         The time step at which line of sight was first lost, or None: the two positions
         at that step are marked and joined by the broken sight line.
+    route
+        The route the guard moves on, drawn under the paths: anything with ``vertices``
+        ``(V, 2)`` and ``edges`` ``(E, 2)`` (a :class:`proute.route.Route`); None omits it.
     width
         Picture width in pixels.
     title
@@ -959,8 +1168,8 @@ def trajectories_svg(
     Returns
     -------
     str
-        SVG text; groups ``#polygon``, ``#guard-path``, ``#intruder-path`` and
-        ``#first-loss`` (when given).
+        SVG text; groups ``#polygon``, ``#route`` (when given), ``#guard-path``,
+        ``#intruder-path`` and ``#first-loss`` (when given).
 
     Raises
     ------
@@ -981,104 +1190,29 @@ def trajectories_svg(
         )
     entries = [
         _LegendEntry("polygon P", "area", PALETTE["polygon_edge"], PALETTE["polygon_fill"]),
+    ]
+    if route is not None:
+        entries.append(_LegendEntry("route", "line", PALETTE["representative"]))
+    entries += [
         _LegendEntry("guard", "line", PALETTE["route"]),
         _LegendEntry("intruder", "dash", PALETTE["intruder"]),
         _LegendEntry("start (filled) / end (hollow)", "circle", "#888888"),
     ]
     if first_loss is not None:
         entries.append(_LegendEntry(f"sight lost at step {first_loss}", "ring", "#000000"))
-    columns = 3
-    rows = math.ceil(len(entries) / columns)
+    rows = math.ceil(len(entries) / _LEGEND_COLUMNS)
     canvas = _Canvas.fit(ring, width, footer_rows=rows)
-    body = ['<g id="drawing">']
-    body.append(_polygon_element(canvas, ring))
-    for name, path, colour, dash in (
-        ("intruder-path", intruder, PALETTE["intruder"], True),
-        ("guard-path", guard, PALETTE["route"], False),
-    ):
-        body.append(f'<g id="{name}">')
-        if len(path) >= 2:
-            body.append(
-                _el(
-                    "polyline",
-                    class_="path",
-                    points=canvas.points_attr(path),
-                    fill="none",
-                    stroke=colour,
-                    stroke_width=canvas.u(2.2),
-                    stroke_linejoin="round",
-                    stroke_dasharray=f"{6 * canvas.unit:.2f} {3 * canvas.unit:.2f}"
-                    if dash
-                    else None,
-                )
-            )
-        if len(path):
-            body.append(
-                _circle(
-                    canvas,
-                    path[0],
-                    4.5,
-                    class_="start",
-                    fill=colour,
-                    stroke="#000000",
-                    stroke_width=canvas.u(0.8),
-                )
-            )
-            body.append(
-                _circle(
-                    canvas,
-                    path[-1],
-                    4.5,
-                    class_="end",
-                    fill="#ffffff",
-                    stroke=colour,
-                    stroke_width=canvas.u(2),
-                )
-            )
-        body.append("</g>")
+    body = [
+        '<g id="drawing">',
+        _polygon_element(canvas, ring),
+        *(_route_polylines(canvas, route) if route is not None else []),
+        *_path_layer(canvas, "intruder-path", intruder, PALETTE["intruder"], dashed=True),
+        *_path_layer(canvas, "guard-path", guard, PALETTE["route"], dashed=False),
+    ]
     if first_loss is not None:
-        g, x = guard[first_loss], intruder[first_loss]
-        (gx, gy), (ix, iy) = canvas.px(g), canvas.px(x)
-        body.append('<g id="first-loss">')
-        body.append(
-            _el(
-                "line",
-                class_="lost-sight",
-                x1=f"{gx:.2f}",
-                y1=f"{gy:.2f}",
-                x2=f"{ix:.2f}",
-                y2=f"{iy:.2f}",
-                stroke="#000000",
-                stroke_width=canvas.u(1.2),
-                stroke_dasharray=f"{2 * canvas.unit:.2f} {3 * canvas.unit:.2f}",
-            )
-        )
-        for point in (g, x):
-            body.append(
-                _circle(
-                    canvas,
-                    point,
-                    8.0,
-                    class_="loss-marker",
-                    fill="none",
-                    stroke="#000000",
-                    stroke_width=canvas.u(2),
-                )
-            )
-        body.append(
-            _label(
-                canvas,
-                (gx + ix) / 2,
-                (gy + iy) / 2 - 6 * canvas.unit,
-                f"lost at step {first_loss}",
-                text_anchor="middle",
-            )
-        )
-        body.append("</g>")
+        body += _first_loss_layer(canvas, guard[first_loss], intruder[first_loss], first_loss)
     body.append("</g>")
-    span = float((ring.max(axis=0) - ring.min(axis=0)).max())
-    body.extend(_legend(canvas, entries, columns))
-    body.extend(_scale_bar(canvas, span, rows))
+    body += _legend_layer(canvas, ring, entries, _LEGEND_COLUMNS)
     if title is None:
         lost = "sight kept" if first_loss is None else f"sight lost at step {first_loss}"
         title = f"proute simulation · {steps} steps · {lost}"

@@ -273,13 +273,10 @@ def test_trajectories_svg() -> None:
         trajectories_svg(U_SHAPE, guard, intruder, first_loss=3)
 
 
-def test_real_plan_if_pipeline_works() -> None:
-    try:
-        from proute.pipeline import plan
+def test_real_plan() -> None:
+    from proute.pipeline import plan
 
-        doc = plan([[0, 0], [10, 0], [10, 4], [4, 4], [4, 10], [0, 10]], seed=1).to_dict()
-    except (ImportError, NotImplementedError) as exc:  # geometry modules still in progress
-        pytest.skip(f"pipeline not available yet: {exc}")
+    doc = plan([[0, 0], [10, 0], [10, 4], [4, 4], [4, 10], [0, 10]], seed=1).to_dict()
     root = parse(plan_svg(doc))
     assert len(with_class(root, "essential-cut")) == len(doc["essential_cuts"])
     assert len(with_class(root, "route-edge")) == len(doc["route"]["edges"])
@@ -320,8 +317,7 @@ def test_computed_worst_regions(monkeypatch: pytest.MonkeyPatch) -> None:
 
     class Union:
         def __init__(self, ring: list[list[float]] | None) -> None:
-            self.u_side = Pocket(ring) if ring else None
-            self.w_side = None
+            self.pockets = (Pocket(ring),) if ring else ()
 
     calls: list[tuple[int, int, int]] = []
 
@@ -370,18 +366,15 @@ def test_large_tree_renders_quickly() -> None:
     assert len(with_class(root, "route-edge")) == 1999
 
 
-def test_union_rings_accepts_both_shapes() -> None:
+def test_union_rings_reads_the_pockets() -> None:
     import numpy as np
 
     from proute.render import _union_rings
 
     ring = np.asarray(RIGHT_ARM, dtype=float)
     pocket = types.SimpleNamespace(ring=ring)
-    shapes = [
-        types.SimpleNamespace(pockets=(pocket,)),
-        types.SimpleNamespace(u_side=None, w_side=pocket),
-        types.SimpleNamespace(u=types.SimpleNamespace(pocket=pocket), w=None),
-    ]
+    # ShadowUnion's shape; the u_side/w_side and u/w-only shapes of the parallel build are gone
+    shapes = [types.SimpleNamespace(pockets=(pocket,))]
     for union in shapes:
         (got,) = _union_rings(union)
         assert np.array_equal(got, ring)
