@@ -48,7 +48,6 @@ __all__ = [
     "Navigator",
     "SimulationResult",
     "simulate",
-    "simulation_svg",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -785,47 +784,3 @@ def _as_context(plan_or_ctx: Any) -> TrackingContext:
     if isinstance(plan_or_ctx, dict):
         return TrackingContext.from_document(plan_or_ctx)
     return TrackingContext.from_plan(plan_or_ctx)
-
-
-# ------------------------------------------------------------------------------ SVG
-def simulation_svg(ctx: TrackingContext, result: SimulationResult, *, size: int = 600) -> str:
-    """A plain-SVG picture: polygon, route, both trajectories and the first loss."""
-    env = ctx.env
-    x0, y0, x1, y1 = env.bounds
-    span = max(x1 - x0, y1 - y0) or 1.0
-    pad = 0.03 * span
-    scale = size / (span + 2 * pad)
-
-    def xy(p: Any) -> str:
-        return f"{(p[0] - x0 + pad) * scale:.2f},{(y1 - p[1] + pad) * scale:.2f}"
-
-    def polyline(points: Any, style: str) -> str:
-        return f'<polyline points="{" ".join(xy(p) for p in points)}" {style}/>'
-
-    parts = [
-        f'<svg xmlns="http://www.w3.org/2000/svg" width="{size}" height="{size}" '
-        f'viewBox="0 0 {size} {size}">',
-        f'<polygon points="{" ".join(xy(p) for p in env.vertices)}" '
-        'fill="#f4f4f4" stroke="#333" stroke-width="1.5"/>',
-    ]
-    for a, b in ctx.route.edges.tolist():
-        parts.append(
-            polyline(
-                [ctx.route.vertices[a], ctx.route.vertices[b]],
-                'stroke="#2a7" stroke-width="3" fill="none"',
-            )
-        )
-    parts.append(polyline(result.intruder_path, 'stroke="#c33" stroke-width="1" fill="none"'))
-    parts.append(polyline(result.guard_path, 'stroke="#36c" stroke-width="1.5" fill="none"'))
-    if result.first_loss is not None:
-        g, i = result.first_loss["guard"], result.first_loss["intruder"]
-        parts.append(polyline([g, i], 'stroke="#000" stroke-dasharray="4,3" fill="none"'))
-        for p, colour in ((g, "#36c"), (i, "#c33")):
-            cx, cy = xy(p).split(",")
-            parts.append(f'<circle cx="{cx}" cy="{cy}" r="5" fill="{colour}" stroke="#000"/>')
-        parts.append(
-            f'<text x="8" y="18" font-family="sans-serif" font-size="13">first loss at step '
-            f"{result.first_loss['step']}</text>"
-        )
-    parts.append("</svg>")
-    return "\n".join(parts) + "\n"

@@ -27,7 +27,8 @@ EXIT_INVALID = 2
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from proute.errors import ProuteError
-    from proute.simulate import simulate, simulation_svg
+    from proute.render import trajectories_svg
+    from proute.simulate import simulate
     from proute.tracking import TrackingContext
     from service.cli import read_input
 
@@ -65,7 +66,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     sys.stdout.write(json.dumps(result.to_dict(), indent=2) + "\n")
     if args.svg:
-        Path(args.svg).write_text(simulation_svg(ctx, result))
+        loss = result.first_loss
+        svg = trajectories_svg(
+            ctx.env.vertices,
+            result.guard_path,
+            result.intruder_path,
+            None if loss is None else loss["step"],  # guard_path[step] is loss["guard"]
+            route=ctx.route,
+        )
+        Path(args.svg).write_text(svg)
     return EXIT_OK
 
 

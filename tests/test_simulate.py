@@ -12,7 +12,8 @@ import pytest
 
 from proute.errors import InvalidOption
 from proute.pipeline import plan
-from proute.simulate import STRATEGIES, Navigator, simulate, simulation_svg
+from proute.render import trajectories_svg
+from proute.simulate import STRATEGIES, Navigator, simulate
 from proute.tracking import TrackingContext
 from tests.scenes import SCENES
 
@@ -97,7 +98,8 @@ def test_navigator_paths_stay_inside_and_are_shortest(comb: tuple) -> None:
 def test_svg_draws_trajectories_and_first_loss(comb: tuple) -> None:
     _, ctx = comb
     r = simulate(ctx, "random_waypoints", guard_speed=0.0, dt=0.05, steps=300, seed=3)
-    svg = simulation_svg(ctx, r)
+    loss = None if r.first_loss is None else r.first_loss["step"]
+    svg = trajectories_svg(ctx.env.vertices, r.guard_path, r.intruder_path, loss, route=ctx.route)
     assert svg.startswith("<svg") and svg.rstrip().endswith("</svg>")
     assert svg.count("<polyline") >= 2 + len(ctx.route.edges)
     if r.first_loss is not None:
