@@ -337,6 +337,14 @@ def client(live_server: LiveServer) -> Iterator[httpx.Client]:
         ("/static/index.html", "text/html", "data-testid"),
         ("/static/viewer.js", "text/javascript", "POST"),
         ("/static/viewer.css", "text/css", "#view"),
+        # the ES modules viewer.js imports (module scripts need a JavaScript media type)
+        ("/static/viewer/state.js", "text/javascript", "export const app"),
+        ("/static/viewer/dom.js", "text/javascript", "export async function api"),
+        ("/static/viewer/geometry.js", "text/javascript", "export function checkRing"),
+        ("/static/viewer/frame.js", "text/javascript", "export function makeFrame"),
+        ("/static/viewer/polygon.js", "text/javascript", "export function usePasted"),
+        ("/static/viewer/plan.js", "text/javascript", "export async function runPlan"),
+        ("/static/viewer/tracking.js", "text/javascript", "export async function startTracking"),
         ("/static/examples/index.json", "application/json", "comb"),
     ],
 )
