@@ -1,4 +1,5 @@
-# Quick start: `make run` (set up and start the service), `make test` (set up and test).
+# Quick start: `make run` (set up and start the service), `make test` (set up and test;
+# `make test-fast` skips the tests marked slow).
 # Both install the hashed locks (tools/lock.sh makes them from pyproject.toml):
 # requirements.lock (proute[all]) for run, requirements-dev.lock (proute[dev]) for test.
 PYTHON ?= python3
@@ -9,7 +10,7 @@ STAMP := $(VENV)/.installed-dev
 # --no-deps: a lock is the complete closure; --require-hashes: nothing unpinned gets in
 PIP_LOCKED := $(BIN)/python -m pip install -q --require-hashes --no-deps
 
-.PHONY: run test lint bench install clean browser lock
+.PHONY: run test test-fast lint bench install clean browser lock
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -43,6 +44,11 @@ browser:
 
 test: lint browser
 	$(BIN)/python -m pytest
+
+# The edit-test loop: everything but the tests marked `slow` (over 5 s each on a 2-core
+# machine under load; pyproject.toml registers the marker). `make test` still runs them all.
+test-fast: lint browser
+	$(BIN)/python -m pytest -m "not slow"
 
 bench: $(STAMP)
 	@for f in bench/*.py; do echo "== $$f"; $(BIN)/python $$f || exit 1; done

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -12,10 +10,8 @@ from proute.errors import InvalidOption, PlannerExhausted
 from proute.geometry import Environment
 from proute.pipeline import plan
 from proute.prune import prune
-from proute.route import Representative, Route
+from proute.route import Route
 from proute.rrt import RRTOptions, grow_rrt
-from proute.simplify import simplify
-from proute.speeds import compute_speeds
 from tests import plan_checks
 from tests.scenes import SCENES, shared_polygons
 from tests.strategies import orthogonal_polygons, radial_polygons
@@ -143,42 +139,6 @@ def test_prune_keeps_exactly_the_paths_between_protected_vertices() -> None:
     assert set(pruned.coverage.values()) == {0, 3}
 
 
-def test_simplify_shortcuts_to_fixed_point_and_keeps_protected() -> None:
-    env = Environment(SCENES["square"])
-    verts = np.array([[0.5, 0.5], [1, 1], [1.5, 1.2], [2, 2], [3, 3]], dtype=float)
-    edges = np.array([[0, 1], [1, 2], [2, 3], [3, 4]])
-    route = Route(verts, edges, {0: 0, 1: 4}, (Representative(0, 3),))
-    out = simplify(env, route)
-    # vertex 3 is a representative: kept; 1 and 2 go
-    assert out.n_vertices == 3
-    assert out.length <= route.length
-
-
-def test_l_shape_speed_is_zero_with_one_representative() -> None:
-    # one reflex vertex: one representative, no pair, v' = 0 (SPEC.md section 7)
-    p = plan(SCENES["l_shape"], seed=0)
-    assert len(p.route.representatives) == 1
-    assert p.v_prime == 0.0 and p.speeds.pairs == ()
-
-
-def test_comb_pair_table_is_complete_and_consistent() -> None:
-    p = plan(SCENES["comb"], seed=0)
-    k = len(p.route.representatives)
-    assert len(p.speeds.pairs) == k * (k - 1) // 2
-    for row in p.speeds.pairs:
-        assert row.length >= 0
-        if row.distance is not None and row.distance > 0:
-            assert math.isclose(row.speed, p.intruder_speed * row.length / row.distance)
-    assert p.v_prime == max(r.speed for r in p.speeds.pairs)
-
-
-def test_speeds_scale_with_intruder_speed() -> None:
-    p = plan(SCENES["comb"], seed=0)
-    faster = compute_speeds(p.env, p.route, intruder_speed=2.0)
-    assert math.isclose(faster.v_prime, 2.0 * p.v_prime)
-    assert math.isclose(faster.rho, p.speeds.rho)
-
-
 def test_statistical_success_rate_on_small_shared_polygons() -> None:
     """OMPL-style statistical check (issue 3), reduced to fit the suite's time budget:
     20 seeds on the 20 smallest shared polygons (bench/plan.py runs the full 100)."""
@@ -194,19 +154,3 @@ def test_statistical_success_rate_on_small_shared_polygons() -> None:
             runs += 1
             ok += grow_rrt(env, seed=seed).status == "success"
     assert ok >= 0.99 * runs, f"{ok}/{runs} runs reached every essential cut"
-
-
-def test_simplify_veto_keeps_the_route_when_every_pass_is_refused() -> None:
-    """The accept hook the pipeline uses when a shortcut raised v' (SPEC.md section 11)."""
-    env = Environment(SCENES["square"])
-    verts = np.array([[0.5, 0.5], [1, 1], [1.5, 1.2], [2, 2], [3, 3]], dtype=float)
-    edges = np.array([[0, 1], [1, 2], [2, 3], [3, 4]])
-    route = Route(verts, edges, {0: 0, 1: 4})
-    assert simplify(env, route, accept=lambda before, after: False).n_vertices == 5
-    assert simplify(env, route, accept=lambda before, after: True).n_vertices == 2
-
-
-def test_simplified_stage_never_raises_v_prime_on_scenes() -> None:
-    for name in ("comb", "spiral", "rooms_corridor", "two_rooms_corridor"):
-        stages = {s.name: s for s in plan(SCENES[name], seed=5).stages}
-        assert stages["simplified"].v_prime <= stages["pruned"].v_prime, name

@@ -1,120 +1,18 @@
-"""Tests of the discretised pursuit game (issue 8): speeds, bounds, monotonicity, policy."""
+"""The game's guard policy (proute.game.policy) alone and in the simulator.
+
+Moved from tests/test_game.py unchanged (issue 14: tests mirror the packages)."""
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
-from hypothesis import strategies as st
 
 from proute import Environment
-from proute.game import GamePolicy, attach_game, build_grid, game_speed, safe_set
-from proute.game.grid import PointSites, classify_points, sees_many
-from proute.route import Route
-from tests import strategies
-from tests.scenes import SCENE_NAMES, environment
-
-
-def _route(vertices: list[list[float]], edges: list[list[int]] | None = None) -> Route:
-    return Route(np.array(vertices, dtype=float), np.array(edges or [], dtype=np.int64))
-
-
-@pytest.mark.parametrize("name", SCENE_NAMES)
-def test_sees_many_matches_segment_in_polygon(name: str) -> None:
-    env = environment(name)
-    rng = np.random.default_rng(3)
-    lo, hi = np.array(env.bounds[:2]), np.array(env.bounds[2:])
-    pts = lo + rng.random((150, 2)) * (hi - lo)
-    # vertices, edge midpoints and points on a coarse lattice hit the degenerate cases
-    pts = np.vstack([pts, env.vertices, 0.5 * (env.starts + env.ends), np.round(pts)])
-    pts = pts[env.contains_points(pts)]
-    sites = classify_points(env, pts)
-    for i in range(0, len(pts), 23):
-        site = PointSites(sites.kind[i : i + 1], sites.index[i : i + 1])
-        got = sees_many(env, pts[i], site, pts, sites)
-        want = np.array([env.segment_in_polygon(pts[i], p) for p in pts])
-        np.testing.assert_array_equal(got, want)
-
-
-@pytest.mark.parametrize(
-    "vertices, edges",
-    [([[2.0, 2.0]], None), ([[1.0, 1.0], [3.0, 2.5]], [[0, 1]])],
-    ids=["point", "segment"],
-)
-def test_convex_route_in_kernel_needs_no_speed(vertices, edges) -> None:
-    result = game_speed(environment("square"), _route(vertices, edges), resolution=0.4)
-    assert result.v_estimate == 0.0
-    assert result.v_conservative == 0.0
-    assert result.status == "ok"
-
-
-def test_l_shape_route_at_reflex_vertex_needs_no_speed() -> None:
-    result = game_speed(environment("l_shape"), _route([[2.0, 2.0]]), resolution=0.25)
-    assert (result.v_estimate, result.v_conservative) == (0.0, 0.0)
-
-
-def test_corridor_between_rooms_close_to_hand_value() -> None:
-    # rooms_corridor: rooms [0,4]x[0,4], [8,12]x[0,4], corridor [4,8]x[1.5,2.5], route the
-    # corridor's axis y = 2 from x = 4 to x = 8. A point p = (4 - a, 2.5 + b) of the left
-    # room seen through the door from (x, 2) needs (x - 4) / (x - 4 + a) * (0.5 + b) <= 0.5,
-    # i.e. x <= 4 + a / (2 b): for a << b only the mouth x = 4 sees p; symmetrically
-    # q = (8 + a, 2.5 + b) is seen only from x = 8. The intruder runs from p to q in
-    # 2 b + 4 (around both door corners, along the wall y = 2.5, seen by every route point
-    # on the way) while the guard must run 4: v_game = sup 4 / (4 + 2 b) = v_I = 1.
-    env = environment("rooms_corridor")
-    result = game_speed(env, _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]]))
-    assert 0.8 <= result.v_estimate <= 1.15
-    assert result.v_conservative >= result.v_estimate
-    assert math.isfinite(result.v_conservative)
-    doc = result.to_dict()
-    assert set(doc) == {"v_estimate", "v_reactive", "v_conservative", "resolution", "seconds"}
-    assert result.v_estimate <= result.v_reactive <= result.v_conservative
-
-
-@pytest.mark.parametrize("game", ["estimate", "reactive", "conservative"])
-def test_faster_guard_keeps_every_safe_state(game: str) -> None:
-    env = environment("rooms_corridor")
-    grid = build_grid(env, _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]]), resolution=0.5)
-    sets = [safe_set(grid, game, v).safe for v in (0.0, 0.5, 1.0, 2.0, 8.0)]
-    for slow, fast in itertools.pairwise(sets):
-        assert not (slow & ~fast).any()
-    assert sets[-1].sum() >= sets[0].sum()
-    if game == "estimate":
-        assert sets[-1].sum() > sets[0].sum()
-
-
-def test_conservative_safe_set_inside_estimate_safe_set() -> None:
-    env = environment("rooms_corridor")
-    grid = build_grid(env, _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]]), resolution=0.5)
-    for v in (0.5, 2.0, 8.0):
-        cons = safe_set(grid, "conservative", v).safe
-        rea = safe_set(grid, "reactive", v).safe
-        est = safe_set(grid, "estimate", v).safe
-        assert not (cons & ~rea).any()
-        assert not (rea & ~est).any()
-
-
-@st.composite
-def _polygon_and_route(draw: st.DrawFn) -> tuple[list[list[float]], list[list[float]]]:
-    vertices = draw(
-        st.one_of(strategies.radial_polygons(max_n=9), strategies.orthogonal_polygons())
-    )
-    seed = draw(st.integers(0, 2**16))
-    ends = strategies.sample_points(vertices, 2, np.random.default_rng(seed))
-    return vertices, ends.tolist()
-
-
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(_polygon_and_route())
-def test_conservative_at_least_estimate(case) -> None:
-    vertices, ends = case
-    env = Environment(vertices)
-    assume(env.segment_in_polygon(ends[0], ends[1]))
-    result = game_speed(env, _route(ends, [[0, 1]]), resolution=env.diam / 12, time_limit_s=20)
-    assert result.v_conservative >= result.v_reactive >= result.v_estimate
+from proute.game import GamePolicy, attach_game, build_grid, game_speed
+from tests.game import _route
+from tests.scenes import environment
 
 
 def _wall_hugging_tour(policy: GamePolicy, env: Environment, steps: int = 600) -> set[str]:
@@ -155,15 +53,6 @@ def test_policy_falls_back_and_says_so() -> None:
     move = policy.step(0, [11.5, 3.8])  # guard at x = 4, intruder deep in the right room
     assert not move.safe
     assert move.reason in {"fallback_safe", "fallback_visibility"}
-
-
-def test_attach_game_reports_speeds_game() -> None:
-    from proute.pipeline import plan
-
-    p = attach_game(plan(environment("square").vertices.tolist(), seed=1), resolution=0.5)
-    game = p.to_dict()["speeds"]["game"]
-    assert game["v_estimate"] == 0.0 and game["v_conservative"] == 0.0
-    assert game["resolution"] == 0.5
 
 
 @pytest.fixture(scope="module")
@@ -281,23 +170,6 @@ def test_substeps_policy_keeps_sight_and_walks_in_substeps() -> None:
     assert _wall_hugging_tour(policy, env) == {"safe"}
 
 
-def test_refined_grid_covers_p_and_respects_finest_side() -> None:
-    from proute.pipeline import plan
-
-    p = plan(environment("comb").vertices.tolist(), seed=1)
-    base = build_grid(p.env, p.route, resolution=p.env.diam / 10, reach_levels=(1.0, 0.5))
-    grid = build_grid(p.env, p.route, resolution=p.env.diam / 10, reach_levels=(1.0, 0.5), refine=2)
-    h = grid.resolution
-    assert grid.sides.min() >= h / 2**3 * (1 - 1e-9)
-    assert grid.n_cells >= base.n_cells
-    # the cells still tile P: areas add up and no two overlap
-    import shapely
-
-    total = float(shapely.area(grid.cells).sum())
-    assert total == pytest.approx(p.env.shape.area, rel=1e-9)
-    assert shapely.union_all(grid.cells).area == pytest.approx(total, rel=1e-9)
-
-
 @pytest.mark.parametrize("game", ["reactive", "estimate"])
 def test_uncertified_policies_run_and_promise_nothing(game: str) -> None:
     env = environment("rooms_corridor")
@@ -320,18 +192,6 @@ def test_uncertified_policies_run_and_promise_nothing(game: str) -> None:
         certified.advance(state, [4.5, 2.0])
     with pytest.raises(InvalidOption):
         GamePolicy(grid, 1.0, game="oracle")
-
-
-@pytest.mark.parametrize("bad", [0, 65, 1.5, True])
-def test_bad_substeps_and_refine_are_refused(bad) -> None:
-    from proute.errors import InvalidOption
-
-    env = environment("square")
-    with pytest.raises(InvalidOption):
-        build_grid(env, _route([[2.0, 2.0]]), resolution=1.0, substeps=bad)
-    if bad != 0:
-        with pytest.raises(InvalidOption):
-            build_grid(env, _route([[2.0, 2.0]]), resolution=1.0, refine=bad if bad != 65 else 9)
 
 
 def test_policy_refuses_an_intruder_jump(corridor_game: tuple) -> None:
