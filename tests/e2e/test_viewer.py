@@ -190,6 +190,7 @@ def _follow(page: Any, path: list[tuple[float, float]], step_length: float, step
         page.mouse.move(*_client_point(page, _along(path, k * step_length)))
 
 
+@pytest.mark.slow
 def test_viewer_plans_draws_and_tracks(page: Any, live_server: LiveServer) -> None:
     """Load the comb, plan it, count what is drawn, track 50 steps, download, screenshot."""
     doc = _load_and_plan(page, live_server.base_url, "comb", refine=True)
@@ -406,6 +407,7 @@ def _offline_page(browser_context: Any) -> tuple[Any, list[str]]:
     return page, blocked
 
 
+@pytest.mark.slow
 def test_swagger_ui_renders_offline(browser_context: Any, live_server: LiveServer) -> None:
     page, blocked = _offline_page(browser_context)
     try:

@@ -13,6 +13,7 @@ from tests.game import _route
 from tests.scenes import SCENE_NAMES, environment
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", SCENE_NAMES)
 def test_sees_many_matches_segment_in_polygon(name: str) -> None:
     env = environment(name)

@@ -35,6 +35,7 @@ def _wall_hugging_tour(policy: GamePolicy, env: Environment, steps: int = 600) -
     return reasons
 
 
+@pytest.mark.slow
 def test_policy_keeps_sight_at_conservative_speed() -> None:
     env = environment("rooms_corridor")
     grid = build_grid(env, _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]]))
@@ -109,6 +110,7 @@ def test_game_state_is_validated(corridor_game: tuple) -> None:
         other.advance(state, [4.5, 2.0])
 
 
+@pytest.mark.slow
 def test_graded_multi_step_game_policy_keeps_sight() -> None:
     # guard-chosen step lengths and a mesh graded toward reflex vertices (issue 8 (a)):
     # still a sound bound, checked by running its policy against a wall-hugging intruder
@@ -143,6 +145,7 @@ def test_cli_simulate_game_guard(tmp_path, capsys) -> None:
     assert out["guard_speed"] == 0.0  # the plan's speeds.game.v_conservative
 
 
+@pytest.mark.slow
 def test_substeps_policy_keeps_sight_and_walks_in_substeps() -> None:
     # sub-steps (grid docstring): the path's early samples only see a smaller
     # neighbourhood; still a bound, checked by running the policy. Each sub-step of a
@@ -170,6 +173,7 @@ def test_substeps_policy_keeps_sight_and_walks_in_substeps() -> None:
     assert _wall_hugging_tour(policy, env) == {"safe"}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("game", ["reactive", "estimate"])
 def test_uncertified_policies_run_and_promise_nothing(game: str) -> None:
     env = environment("rooms_corridor")

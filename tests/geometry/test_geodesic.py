@@ -319,6 +319,7 @@ def test_metric_properties(case: tuple[list[list[float]], list[list[float]]]) ->
     ),
     st.data(),
 )
+@pytest.mark.slow
 def test_chord_distances_match_sampling(
     case: tuple[list[list[float]], list[list[float]]], data: st.DataObject
 ) -> None:
@@ -357,6 +358,7 @@ def big_comb(teeth: int) -> list[list[float]]:
     return [[0.0, 0.0], [right, 0.0], *top[1:-1]]
 
 
+@pytest.mark.slow
 def test_many_reflex_vertices_take_the_lazy_path() -> None:
     env = Environment(big_comb(30))
     geo = env.geodesic

@@ -134,6 +134,7 @@ def test_rays_on_the_shared_polygons(case: tuple[str, list[list[float]]] | None)
     ),
     seed=st.integers(0, 2**32 - 1),
 )
+@pytest.mark.slow
 def test_rays_and_chains_on_generated_polygons(vertices: list[list[float]], seed: int) -> None:
     _check_rays(vertices, seed)
     _check_chains(vertices)

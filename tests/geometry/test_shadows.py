@@ -251,6 +251,7 @@ def _random_path(env: Environment, rng: np.random.Generator, length: int = 4) ->
     return np.array(pts)
 
 
+@pytest.mark.slow
 @settings(max_examples=20, deadline=None)
 @given(vertices=simple_polygons(), seed=st.integers(0, 2**16))
 def test_generated_r_prime(vertices: list[list[float]], seed: int) -> None:

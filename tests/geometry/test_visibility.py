@@ -280,6 +280,7 @@ def test_scene_star_regions(name: str) -> None:
         _assert_star_region(env, k)
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None)
 @given(vertices=simple_polygons())
 def test_generated_star_regions(vertices: list[list[float]]) -> None:

@@ -52,6 +52,7 @@ def _check(env: Environment, segments: np.ndarray, delta: float) -> None:
         assert shape.buffer(tol).covers(shapely.LineString(corridor.segment))
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(simple_polygons(), st.integers(0, 2**16), st.sampled_from([0.01, 0.1, 0.5]))
 def test_corridors_inside_polygon_and_contain_edge(vertices, seed, delta_fraction):

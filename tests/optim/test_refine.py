@@ -60,6 +60,7 @@ def _plan_or_skip(vertices, seed: int) -> Plan:
         pytest.skip("planner exhausted")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", SCENES_TO_REFINE)
 def test_refine_scenes(name):
     before = plan(environment(name), seed=5)
@@ -94,6 +95,7 @@ def test_refine_generated_polygons(vertices, seed):
 SHARED_NAMES = ("randsimple-20-1", "random-20-1", "simple_40_1", "randvon-40-1")
 
 
+@pytest.mark.slow
 def test_refine_shared_polygons():
     polygons = dict(shared_polygons(max_n=60))
     if not polygons:
@@ -217,6 +219,7 @@ def test_cut_crossing():
     assert _cut_crossing(env, 0, 1) is None
 
 
+@pytest.mark.slow
 def test_collapse_reaches_zero_on_crossing_cuts():
     """Two coverage points on crossing cuts: the polish collapses the edge, v' = 0 exactly.
 

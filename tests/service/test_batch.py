@@ -230,6 +230,7 @@ def test_local_folder_documents_and_summary(local_run: tuple[Path, Path, int]) -
     assert sorted(p.name for p in out.iterdir()) == sorted([*documents, "summary.csv"])
 
 
+@pytest.mark.slow
 def test_local_rerun_plans_nothing_again(local_run: tuple[Path, Path, int]) -> None:
     folder, out, _ = local_run
     before = {p.name: p.stat().st_mtime_ns for p in out.glob("*.json")}
@@ -241,6 +242,7 @@ def test_local_rerun_plans_nothing_again(local_run: tuple[Path, Path, int]) -> N
     assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.json")} == before
 
 
+@pytest.mark.slow
 def test_local_documents_equal_proute_plan(local_run: tuple[Path, Path, int]) -> None:
     """The same request gives proute plan's document (timings dropped: RUN_SPECIFIC_KEYS)."""
     folder, out, _ = local_run
@@ -261,6 +263,7 @@ def test_local_documents_equal_proute_plan(local_run: tuple[Path, Path, int]) ->
         assert _comparable_bytes(planned) == _comparable_bytes(batched)
 
 
+@pytest.mark.slow
 def test_refined_document_equals_proute_plan(tmp_path: Path) -> None:
     """With refinement on (the full pipeline), on a polygon where it has work to do."""
     path = _write(tmp_path, {"u.json": {"vertices": U_SHAPE, "holes": []}}) / "u.json"
@@ -285,6 +288,7 @@ def test_refined_document_equals_proute_plan(tmp_path: Path) -> None:
 # so the variant that relied on the alarm alone failed 2 of 4 fresh-clone CI runs. The bug
 # is in the closing note of round 2 session 1 as a new issue; the parent's kill 1 s past
 # the limit is what bounds a request meanwhile.
+@pytest.mark.slow
 @pytest.mark.parametrize("grace_s", [1.0], ids=["kill"])
 def test_time_limit_fails_the_requests_not_the_batch(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, grace_s: float

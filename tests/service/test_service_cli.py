@@ -35,6 +35,7 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
     ],
     ids=["points", "geojson", "feature", "shared_format"],
 )
+@pytest.mark.slow
 def test_plan_formats(tmp_path: Path, content: object) -> None:
     path = tmp_path / "polygon.json"
     path.write_text(json.dumps(content))
@@ -45,6 +46,7 @@ def test_plan_formats(tmp_path: Path, content: object) -> None:
     assert len(doc["essential_cuts"]) == 2
 
 
+@pytest.mark.slow
 def test_plan_svg(tmp_path: Path) -> None:
     pytest.importorskip("proute.render")
     import xml.etree.ElementTree as ET
@@ -67,6 +69,7 @@ def test_plan_svg(tmp_path: Path) -> None:
     ],
     ids=["not_json", "two_points", "bowtie", "holes", "unknown_object"],
 )
+@pytest.mark.slow
 def test_plan_invalid_input(tmp_path: Path, content: str, status: int, needle: str) -> None:
     path = tmp_path / "bad.json"
     path.write_text(content)
@@ -76,6 +79,7 @@ def test_plan_invalid_input(tmp_path: Path, content: str, status: int, needle: s
     assert done.stdout == ""
 
 
+@pytest.mark.slow
 def test_plan_budget_exhausted_exit_3(tmp_path: Path) -> None:
     from service.cli import EXIT_BUDGET
 
@@ -129,6 +133,7 @@ def _run_on_terminal(*args: str) -> tuple[int, str, str]:
     return done.returncode, done.stdout, b"".join(chunks).decode(errors="replace")
 
 
+@pytest.mark.slow
 def test_plan_progress_bar_on_a_terminal_only(tmp_path: Path) -> None:
     from service.cli import main  # noqa: F401 - the module the subprocess runs
 
@@ -143,6 +148,7 @@ def test_plan_progress_bar_on_a_terminal_only(tmp_path: Path) -> None:
     assert piped.returncode == 0 and "%|" not in piped.stderr
 
 
+@pytest.mark.slow
 def test_plan_time_limit_option(tmp_path: Path) -> None:
     """--time-limit bounds the whole plan; a bad one is exit 2 naming the option."""
     path = tmp_path / "l.json"

@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from svc_helpers import L_SHAPE, REPO
 
 from proute import __version__
@@ -29,6 +30,7 @@ def test_version() -> None:
     assert done.stdout.strip() == f"proute {__version__}"
 
 
+@pytest.mark.slow
 def test_plan_and_simulate_read_standard_input(tmp_path: Path) -> None:
     collection = {
         "type": "FeatureCollection",
@@ -48,6 +50,7 @@ def test_plan_and_simulate_read_standard_input(tmp_path: Path) -> None:
     assert metrics["steps"] == 20 and metrics["strategy"] == "greedy_escape"
 
 
+@pytest.mark.slow
 def test_simulate_refuses_an_unbounded_plan_without_a_guard_speed(tmp_path: Path) -> None:
     planned = _run("plan", "-", "--seed", "3", "--no-refine", stdin=json.dumps(L_SHAPE))
     assert planned.returncode == 0, planned.stderr

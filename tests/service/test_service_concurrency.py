@@ -87,6 +87,7 @@ def test_planning_workers_run_niced(live_server: LiveServer) -> None:
     assert len(niced) >= 2, f"planning workers not niced: {group} (server {server_pid})"
 
 
+@pytest.mark.slow
 def test_track_p99_under_planning_load(live_server: LiveServer) -> None:
     pytest.importorskip("proute.tracking")
     load_polygon = shared_polygon("agplib_simplerand/randsimple-40-1.json") or comb(8)

@@ -120,6 +120,7 @@ def test_request_id_is_echoed(client: httpx.Client) -> None:
     assert response.headers["x-request-id"] == "abc-123"
 
 
+@pytest.mark.slow
 def test_restart_after_kill_9_keeps_plans(tmp_path: object) -> None:
     server = LiveServer(tmp_path / "durable.db")  # type: ignore[operator]
     server.start()

@@ -94,6 +94,7 @@ def _final(client: httpx.Client, job_id: str, timeout_s: float = 180.0) -> dict[
 # -- progress from the pipeline, in process ----------------------------------------------
 
 
+@pytest.mark.slow
 def test_progress_callbacks_of_pipeline_and_refiner() -> None:
     from proute.pipeline import plan
     from service.planning import plan_document
@@ -203,6 +204,7 @@ def test_store_job_leases_and_fencing(store_url: str) -> None:
 # -- the service, both backends -----------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_async_job_progress_cancel_and_errors(store_url: str, tmp_path: Path) -> None:
     with serve(tmp_path, store_url) as server, server.client() as client:
         job_id = _submit(client, MEDIUM)
@@ -254,6 +256,7 @@ def test_async_job_progress_cancel_and_errors(store_url: str, tmp_path: Path) ->
         assert ready["store"] == "ok" and ready["queue"] == {"queued": 0, "running": 0}
 
 
+@pytest.mark.slow
 def test_plans_paged_and_deleted(tmp_path: Path) -> None:
     with serve(tmp_path, f"sqlite:///{tmp_path / 's.db'}") as server, server.client() as client:
         ids = sorted(client.post("/plan", json=QUICK).json()["plan_id"] for _ in range(3))
@@ -269,6 +272,7 @@ def test_plans_paged_and_deleted(tmp_path: Path) -> None:
         assert r.status_code == 404
 
 
+@pytest.mark.slow
 def test_max_age_purges_old_plans(tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path / 's.db'}"
     with serve(tmp_path, url, PROUTE_PLAN_MAX_AGE_S="2") as server, server.client() as client:
@@ -279,6 +283,7 @@ def test_max_age_purges_old_plans(tmp_path: Path) -> None:
         )
 
 
+@pytest.mark.slow
 def test_disconnected_sync_client_cancels_its_plan(tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path / 's.db'}"
     with serve(tmp_path, url, PROUTE_LOG_LEVEL="INFO") as server, server.client() as client:
@@ -302,6 +307,7 @@ def _owner_pid(job: dict[str, Any]) -> int:
     return int(str(job["replica"]).split(":")[1])
 
 
+@pytest.mark.slow
 def test_two_replicas_share_plans_jobs_and_track_states(pg_url: str, tmp_path: Path) -> None:
     with (
         serve(tmp_path, pg_url) as a,
@@ -336,6 +342,7 @@ def test_two_replicas_share_plans_jobs_and_track_states(pg_url: str, tmp_path: P
             )
 
 
+@pytest.mark.slow
 def test_kill_9_of_the_running_replica_moves_the_job(pg_url: str, tmp_path: Path) -> None:
     env = {"PROUTE_JOB_LEASE_S": "2", "PROUTE_JOB_MAX_ATTEMPTS": "3"}
     with serve(tmp_path, pg_url, **env) as a, serve(tmp_path, pg_url, **env) as b:
