@@ -49,6 +49,18 @@ TRACK_DT = 0.1
 
 @pytest.fixture(scope="module")
 def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    """A uvicorn on a fresh SQLite store, started once numba's kernel cache is warm.
+
+    The server's start-up warms every planning worker (``PlanningPool.warm_up``, which
+    runs :func:`service.planning.ping`) within a fixed 60 s; on a fresh clone each worker
+    compiles the kernels cold, and under load that missed the bound (the module, first in
+    the suite, had 14 setup errors in one run). The same warm-up here, in the test
+    process, writes numba's on-disk cache first, so the server and its workers only load
+    it (~0.2 s); ``running_server`` then waits on ``/readyz`` with its own generous bound.
+    """
+    from service.planning import ping
+
+    ping()
     with running_server(tmp_path_factory.mktemp("e2e-store") / "proute.db") as server:
         yield server
 
@@ -178,6 +190,7 @@ def _follow(page: Any, path: list[tuple[float, float]], step_length: float, step
         page.mouse.move(*_client_point(page, _along(path, k * step_length)))
 
 
+@pytest.mark.slow
 def test_viewer_plans_draws_and_tracks(page: Any, live_server: LiveServer) -> None:
     """Load the comb, plan it, count what is drawn, track 50 steps, download, screenshot."""
     doc = _load_and_plan(page, live_server.base_url, "comb", refine=True)
@@ -325,6 +338,14 @@ def client(live_server: LiveServer) -> Iterator[httpx.Client]:
         ("/static/index.html", "text/html", "data-testid"),
         ("/static/viewer.js", "text/javascript", "POST"),
         ("/static/viewer.css", "text/css", "#view"),
+        # the ES modules viewer.js imports (module scripts need a JavaScript media type)
+        ("/static/viewer/state.js", "text/javascript", "export const app"),
+        ("/static/viewer/dom.js", "text/javascript", "export async function api"),
+        ("/static/viewer/geometry.js", "text/javascript", "export function checkRing"),
+        ("/static/viewer/frame.js", "text/javascript", "export function makeFrame"),
+        ("/static/viewer/polygon.js", "text/javascript", "export function usePasted"),
+        ("/static/viewer/plan.js", "text/javascript", "export async function runPlan"),
+        ("/static/viewer/tracking.js", "text/javascript", "export async function startTracking"),
         ("/static/examples/index.json", "application/json", "comb"),
     ],
 )
@@ -386,6 +407,7 @@ def _offline_page(browser_context: Any) -> tuple[Any, list[str]]:
     return page, blocked
 
 
+@pytest.mark.slow
 def test_swagger_ui_renders_offline(browser_context: Any, live_server: LiveServer) -> None:
     page, blocked = _offline_page(browser_context)
     try:
