@@ -29,10 +29,11 @@ from numpy.typing import NDArray
 
 from proute.geometry import Environment, predicates
 from proute.geometry.environment import Pocket
+from proute.geometry.shadows import ShadowUnion, ray_pocket, shadow_extremes_along_segment
 
-# the prepared Vis(v) shapes of the shadow module (cached on the environment), shared so
-# that the bounds and the exact shadows test visibility against the same polygons
-from proute.geometry.shadows import ShadowUnion, _vis_shapes, shadow_extremes_along_segment
+# the prepared Vis(v) shapes the shadows use (cached on the environment's visibility
+# index), shared so that the bounds and the exact shadows test against the same polygons
+from proute.geometry.visibility import vertex_visibility_shapes
 from proute.route import Route
 
 __all__ = [
@@ -429,7 +430,7 @@ def tree_shadow_bounds(
         u, w = env.vertices[kv - 1], env.vertices[(kv + 1) % env.n]
         e_w = (w - v) / np.hypot(*(w - v))
         alpha = _ccw_angle(e_w, (u - v)[None, :])[0]
-        _, grown = _vis_shapes(env, kv)
+        _, grown = vertex_visibility_shapes(env, kv)
         seen = shapely.intersects(grown, lines)
         if not seen.any():
             out[int(kv)] = ()
@@ -458,9 +459,9 @@ def tree_shadow_bounds(
             best_w, best_u = w_top, np.pi
         pockets = []
         if np.isfinite(best_w) and best_w > 0.0:
-            pockets.append(_ray_pocket(env, kv, _rotate(e_w, best_w), "w"))
+            pockets.append(ray_pocket(env, kv, _rotate(e_w, best_w), "w"))
         if np.isfinite(best_u) and best_u < alpha:
-            pockets.append(_ray_pocket(env, kv, _rotate(e_w, best_u), "u"))
+            pockets.append(ray_pocket(env, kv, _rotate(e_w, best_u), "u"))
         out[int(kv)] = tuple(p for p in pockets if p is not None)
     return out
 
@@ -483,22 +484,3 @@ def _ccw_angle(ref: FloatArray, vectors: FloatArray) -> FloatArray:
 def _rotate(vector: FloatArray, angle: float) -> FloatArray:
     c, s = math.cos(angle), math.sin(angle)
     return np.array([c * vector[0] - s * vector[1], s * vector[0] + c * vector[1]])
-
-
-def _ray_pocket(env: Environment, kv: int, direction: FloatArray, side: str) -> Pocket | None:
-    """The region the ray from v_kv along ``direction`` cuts off on ``side`` (or None).
-
-    The construction of :func:`proute.geometry.shadows.shadow` for a given chord
-    direction: the ray stops at a contact from the side that holds the hidden edge.
-    """
-    v = env.vertices[kv]
-    hidden = env.vertices[kv - 1] if side == "u" else env.vertices[(kv + 1) % env.n]
-    turn = float(direction[0] * (hidden - v)[1] - direction[1] * (hidden - v)[0])
-    hit = env.ray_exit(v, direction, 1 if turn > 0 else -1)
-    if hit is None:
-        return None
-    far, where = hit
-    s_v = float(env.cumulative[kv])
-    s_p = env.arc_position(where)
-    start, end = (s_v, s_p) if side == "w" else (s_p, s_v)
-    return env.make_pocket(start, end, [v, far])

@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import shapely
@@ -45,18 +45,10 @@ from scipy.sparse.csgraph import shortest_path
 
 from proute.errors import OutsidePolygon
 from proute.geometry import predicates
-from proute.geometry.batch import (
-    closest_pair,
-    grown_polygon,
-    project_onto_segment,
-    segments_in_polygon,
-    tangent_mask,
-)
-from proute.geometry.fan import FanSight
+from proute.geometry.batch import closest_pair, project_onto_segment, tangent_mask
+from proute.geometry.core import Boundary, Pocket
+from proute.geometry.sight import FanSight, grown_polygon, segments_in_grown
 from proute.jit import njit
-
-if TYPE_CHECKING:
-    from proute.geometry.environment import Environment, Pocket
 
 __all__ = ["ChordDistances", "GeodesicIndex", "reflex_visibility_graph"]
 
@@ -129,7 +121,7 @@ def reflex_visibility_graph(
         points[j], before[j], after[j], points[i], eps
     )
     i, j = i[tangent], j[tangent]
-    visible = segments_in_polygon(grown, points[i], points[j])
+    visible = segments_in_grown(grown, points[i], points[j])
     i, j = i[visible], j[visible]
     lengths = np.hypot(*(points[i] - points[j]).T)
     return coo_matrix((lengths, (i, j)), shape=(r, r)).tocsr()
@@ -141,7 +133,8 @@ class GeodesicIndex:
     Parameters
     ----------
     env
-        The environment. Build the index through ``env.geodesic`` (cached).
+        The polygon (the frozen core; an Environment is one). Build the index through
+        ``env.geodesic`` (cached on the Environment).
 
     Attributes
     ----------
@@ -162,7 +155,7 @@ class GeodesicIndex:
     finds no path raises :class:`~proute.errors.OutsidePolygon` when a point is outside.
     """
 
-    def __init__(self, env: Environment) -> None:
+    def __init__(self, env: Boundary) -> None:
         self.env = env
         self.eps: float = env.eps
         self.reflex: IntArray = np.asarray(env.reflex_vertices, dtype=np.intp)
@@ -205,7 +198,11 @@ class GeodesicIndex:
 
     # ----------------------------------------------------------------- point to point
     def sees(self, a: Any, b: Any) -> bool:
-        """Line of sight between a and b, with the index's batched predicate."""
+        """Line of sight between a and b, with the index's batched predicate.
+
+        The grown-P meaning of :mod:`proute.geometry.sight`, by the compiled fan
+        (:func:`~proute.geometry.sight.sees_grown`).
+        """
         return self.fan.sees_one(_point(a), _point(b))
 
     def point_legs(self, x: Any) -> tuple[IntArray, FloatArray]:
@@ -411,7 +408,6 @@ class GeodesicIndex:
 
         Returns whether a sees b (False when [a, b] was not asked).
         """
-        extra = 0 if a is None else 1
         # two fans (from a and from b) and [a, b]: the compiled fan gives GEOS's booleans
         # (covers_segments on the same segments, fan.py) 13-33x cheaper (issue 15)
         if which_a.size:
@@ -420,7 +416,9 @@ class GeodesicIndex:
         if which_b.size:
             seen_b = self.fan.sees(sight_b.point, self.points[sight_b.candidates[which_b]])
             sight_b.status[which_b] = np.where(seen_b, 1, -1)
-        return bool(extra and self.fan.sees_one(a, b))
+        if a is None or b is None:  # [a, b] not asked
+            return False
+        return self.fan.sees_one(a, b)
 
     # ------------------------------------------------------------------ chords
     def chord_distances(self, chord: Any) -> ChordDistances:
@@ -591,7 +589,7 @@ class GeodesicIndex:
         targets = _chord_targets(xs, c)  # (3, m, 2)
         starts = np.broadcast_to(xs, targets.shape)
         lengths = np.hypot(targets[..., 0] - starts[..., 0], targets[..., 1] - starts[..., 1])
-        visible = segments_in_polygon(
+        visible = segments_in_grown(
             self.grown, starts.reshape(-1, 2), targets.reshape(-1, 2)
         ).reshape(lengths.shape)
         return np.where(visible, lengths, np.inf).min(axis=0)
@@ -609,7 +607,7 @@ class GeodesicIndex:
         )
         tangent |= lengths <= self.eps  # a reflex vertex on the chord is at distance 0
         rows, cols = np.nonzero(tangent)
-        visible = segments_in_polygon(self.grown, starts[rows, cols], targets[rows, cols])
+        visible = segments_in_grown(self.grown, starts[rows, cols], targets[rows, cols])
         legs = np.full(lengths.shape, np.inf)
         legs[rows[visible], cols[visible]] = lengths[rows[visible], cols[visible]]
         return legs.min(axis=0)

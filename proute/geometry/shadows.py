@@ -20,28 +20,40 @@ A_v(x) is empty when x does not see v, when |x - v| <= eps, and when x lies in t
 rays, i.e. on the lines of the cuts C+(v), C-(v), x sees the edge on that line
 grazingly, so no edge of v is hidden and the shadow is empty; next to the rays the
 shadow is a sliver that shrinks to nothing, so this choice is the continuous one.
+
+Caches (issue 14)
+-----------------
+Shadows are memoised per (vertex, exact viewpoint) in a :class:`ShadowCache`, a
+declared field of the environment (``env.shadow_cache``); Vis(v_k) and its shapely
+forms are the visibility index's (:func:`~proute.geometry.visibility.vertex_visibility`,
+:func:`~proute.geometry.visibility.vertex_visibility_shapes`). The functions take any
+:class:`HasShadowCache` (an Environment) and import nothing above this layer.
 """
 
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol
 
 import numpy as np
 import shapely
 from numpy.typing import NDArray
 
 from proute.geometry import predicates
-from proute.geometry.environment import Pocket
-from proute.geometry.visibility import vertex_visibility
-
-if TYPE_CHECKING:
-    from proute.geometry.environment import Environment
+from proute.geometry.core import Boundary, Pocket
+from proute.geometry.visibility import (
+    HasVisibilityIndex,
+    vertex_visibility,
+    vertex_visibility_shapes,
+)
 
 __all__ = [
+    "HasShadowCache",
     "Shadow",
+    "ShadowCache",
     "ShadowUnion",
+    "ray_pocket",
     "shadow",
     "shadow_extremes_along_segment",
     "shadow_pocket",
@@ -134,7 +146,40 @@ def _larger(a: Shadow | None, b: Shadow | None) -> Shadow | None:
     return b if b.length > a.length else a
 
 
-def shadow(env: Environment, k: int, x: Any) -> Shadow | None:
+#: Shadows are cached per (vertex, exact viewpoint) on the Environment: the speed table
+#: asks for the shadows at every tree vertex once per incident edge, and the refiner and
+#: the pipeline's stages share most vertices. Bounded: the cache is dropped when full.
+SHADOW_CACHE_SIZE = 200_000
+
+
+@dataclass(frozen=True, eq=False)
+class ShadowCache:
+    """The per-polygon shadow memo (a declared field of the Environment, issue 14).
+
+    Attributes
+    ----------
+    shadows
+        ``(k, x, y) -> A_{v_k}((x, y))`` or None; cleared when it reaches
+        :data:`SHADOW_CACHE_SIZE` entries.
+    """
+
+    shadows: dict[tuple[int, float, float], Shadow | None] = field(default_factory=dict)
+
+
+class HasShadowCache(HasVisibilityIndex, Protocol):
+    """What the shadow functions take: the visibility index and the shadow memo.
+
+    :class:`~proute.geometry.Environment` is one (``env.visibility_index``,
+    ``env.shadow_cache``); the boundary is the index's.
+    """
+
+    @property
+    def shadow_cache(self) -> ShadowCache:
+        """The polygon's shadow memo."""
+        ...
+
+
+def shadow(env: HasShadowCache, k: int, x: Any) -> Shadow | None:
     """A_{v_k}(x) with its side, or None when empty (SPEC.md section 4).
 
     Parameters
@@ -153,7 +198,7 @@ def shadow(env: Environment, k: int, x: Any) -> Shadow | None:
     """
     point = np.asarray(x, dtype=float).reshape(2)
     key = (k, float(point[0]), float(point[1]))
-    cache = _shadow_cache(env)
+    cache = env.shadow_cache.shadows
     if key in cache:
         return cache[key]
     result = _shadow(env, k, point)
@@ -163,53 +208,65 @@ def shadow(env: Environment, k: int, x: Any) -> Shadow | None:
     return result
 
 
-#: Shadows are cached per (vertex, exact viewpoint) on the Environment: the speed table
-#: asks for the shadows at every tree vertex once per incident edge, and the refiner and
-#: the pipeline's stages share most vertices. Bounded: the cache is dropped when full.
-SHADOW_CACHE_SIZE = 200_000
-
-
-def _shadow_cache(env: Environment) -> dict[tuple[int, float, float], Shadow | None]:
-    cache = getattr(env, "_shadow_memo", None)
-    if cache is None:
-        cache = {}
-        env._shadow_memo = cache  # type: ignore[attr-defined]
-    return cache
-
-
-def _shadow(env: Environment, k: int, point: FloatArray) -> Shadow | None:
+def _shadow(env: HasShadowCache, k: int, point: FloatArray) -> Shadow | None:
     """:func:`shadow` without the cache."""
-    v = env.vertices[k]
+    boundary = env.visibility_index.boundary
+    v = boundary.vertices[k]
     offset = v - point
     dist = float(np.hypot(*offset))
-    if dist <= env.eps or bool(env.in_wedge(k, point)[0]):
+    if dist <= boundary.eps or bool(boundary.in_wedge(k, point)[0]):
         return None
     if not _sees_vertex(env, k, point):
         return None
     direction = offset / dist
-    side = _hidden_side(env, k, direction)
-    # the shadow lies on the side of the ray that holds the hidden edge: the ray stops
-    # at a contact from that side (predicates.ray_exit)
-    hidden = env.vertices[k - 1] if side == "u" else env.vertices[(k + 1) % env.n]
-    turn = float(direction[0] * (hidden - v)[1] - direction[1] * (hidden - v)[0])
-    hit = env.ray_exit(v, direction, 1 if turn > 0 else -1)
-    if hit is None:
+    side = _hidden_side(boundary, k, direction)
+    pocket = ray_pocket(boundary, k, direction, side)
+    if pocket is None:
         return None
-    far, where = hit
-    s_v = float(env.cumulative[k])
-    s_p = env.arc_position(where)
-    start, end = (s_v, s_p) if side == "w" else (s_p, s_v)
-    pocket = env.make_pocket(start, end, [v, far])
     return Shadow(
         vertex=k,
         side=side,
         pocket=pocket,
-        length=env.chain_length(pocket.start, pocket.end),
+        length=boundary.chain_length(pocket.start, pocket.end),
         viewpoint=point,
     )
 
 
-def _hidden_side(env: Environment, k: int, direction: FloatArray) -> Side:
+def ray_pocket(boundary: Boundary, k: int, direction: Any, side: str) -> Pocket | None:
+    """The region the ray from v_k along ``direction`` cuts off on ``side`` (or None).
+
+    The construction of A_{v_k}(x) (SPEC.md section 4) for the chord direction d =
+    (v - x)/|v - x|, given directly: the shadow lies on the side of the ray that holds
+    the hidden edge (``side`` ``"u"``: edge (v_{k-1}, v_k), ``"w"``: (v_k, v_{k+1})), so
+    the ray stops at a contact from that side (:func:`predicates.ray_exit`). None when
+    the ray leaves P at once. The speed table's pocket bounds use it for their extreme
+    directions (:func:`proute.speeds`).
+
+    Parameters
+    ----------
+    boundary
+        The polygon.
+    k
+        Index of a reflex vertex.
+    direction
+        (2,) unit direction of the chord from v_k.
+    side
+        ``"u"`` or ``"w"``.
+    """
+    v = boundary.vertices[k]
+    hidden = boundary.vertices[k - 1] if side == "u" else boundary.vertices[(k + 1) % boundary.n]
+    turn = float(direction[0] * (hidden - v)[1] - direction[1] * (hidden - v)[0])
+    hit = boundary.ray_exit(v, direction, 1 if turn > 0 else -1)
+    if hit is None:
+        return None
+    far, where = hit
+    s_v = float(boundary.cumulative[k])
+    s_p = boundary.arc_position(where)
+    start, end = (s_v, s_p) if side == "w" else (s_p, s_v)
+    return boundary.make_pocket(start, end, [v, far])
+
+
+def _hidden_side(env: Boundary, k: int, direction: FloatArray) -> Side:
     """The edge at v_k making the smaller angle with ``direction`` (it is hidden)."""
     v = env.vertices[k]
     to_u = env.vertices[k - 1] - v
@@ -219,13 +276,13 @@ def _hidden_side(env: Environment, k: int, direction: FloatArray) -> Side:
     return "u" if cos_u > cos_w else "w"
 
 
-def shadow_pocket(env: Environment, k: int, x: Any) -> Pocket | None:
+def shadow_pocket(env: HasShadowCache, k: int, x: Any) -> Pocket | None:
     """A_{v_k}(x) as a :class:`Pocket`, or None when empty (see :func:`shadow`)."""
     found = shadow(env, k, x)
     return None if found is None else found.pocket
 
 
-def shadow_extremes_along_segment(env: Environment, k: int, a: Any, b: Any) -> ShadowUnion:
+def shadow_extremes_along_segment(env: HasShadowCache, k: int, a: Any, b: Any) -> ShadowUnion:
     """R' of v_k along the segment [a, b]: union of A_{v_k}(x) for x in [a, b].
 
     Parameters
@@ -259,57 +316,47 @@ def shadow_extremes_along_segment(env: Environment, k: int, a: Any, b: Any) -> S
     return union
 
 
-def _sees_vertex(env: Environment, k: int, point: FloatArray) -> bool:
-    """Whether ``point`` sees v_k: inside Vis(v_k), with the exact LOS test near its edge."""
-    exact, grown = _vis_shapes(env, k)
+def _sees_vertex(env: HasShadowCache, k: int, point: FloatArray) -> bool:
+    """Whether ``point`` sees v_k: inside Vis(v_k), with the exact LOS test near its edge.
+
+    The closed-P meaning of :mod:`proute.geometry.sight`, decided by the Vis(v_k)
+    shapes where they are conclusive.
+    """
+    exact, grown = vertex_visibility_shapes(env, k)
     p = shapely.Point(point)
     if exact.covers(p):
         return True
     if not grown.covers(p):
         return False
-    return env.segment_in_polygon(point, env.vertices[k])
+    boundary = env.visibility_index.boundary
+    return boundary.segment_in_polygon(point, boundary.vertices[k])
 
 
-def _vis_shapes(env: Environment, k: int) -> tuple[shapely.Polygon, shapely.Polygon]:
-    """Vis(v_k) as prepared shapely polygons: exact, and grown by 10 eps (cached)."""
-    cache = getattr(env, "_vis_shapes_memo", None)
-    if cache is None:
-        cache = {}
-        env._vis_shapes_memo = cache  # type: ignore[attr-defined]
-    shapes = cache.get(k)
-    if shapes is None:
-        exact = shapely.Polygon(vertex_visibility(env, k))
-        grown = exact.buffer(10 * env.eps)
-        shapely.prepare(exact)
-        shapely.prepare(grown)
-        shapes = cache[k] = (exact, grown)
-    return shapes
-
-
-def _visible_interval(env: Environment, k: int, a: FloatArray, b: FloatArray) -> list[float]:
+def _visible_interval(env: HasShadowCache, k: int, a: FloatArray, b: FloatArray) -> list[float]:
     """Parameters (t0 and t1, nudged inward) of the part of [a, b] that sees v_k."""
+    eps = env.visibility_index.boundary.eps
     length = float(np.hypot(*(b - a)))
-    if length <= env.eps:
+    if length <= eps:
         return [0.0]
     # Fast paths (most tree edges): the part of a segment that sees v_k is one interval,
     # so a segment missing Vis(v_k) grown by 10 eps sees nothing of it, and one whose
     # endpoints both lie in Vis(v_k) sees it throughout. Everything else is exact below.
-    exact, grown = _vis_shapes(env, k)
+    exact, grown = vertex_visibility_shapes(env, k)
     if not grown.intersects(shapely.LineString([a, b])):
         return []
     if exact.covers(shapely.Point(a)) and exact.covers(shapely.Point(b)):
         return [0.0, 1.0]
     ring = vertex_visibility(env, k)
     ends = np.roll(ring, -1, axis=0)
-    t_contacts, _ = predicates.segment_contacts(a, b, ring, ends, env.eps)
+    t_contacts, _ = predicates.segment_contacts(a, b, ring, ends, eps)
     knots = np.concatenate(([0.0], t_contacts, [1.0]))
     mids = 0.5 * (knots[:-1] + knots[1:])
     probes = a[None, :] + np.concatenate((knots, mids))[:, None] * (b - a)[None, :]
-    inside = predicates.points_in_polygon(probes, ring, ends, env.eps)
+    inside = predicates.points_in_polygon(probes, ring, ends, eps)
     params = np.concatenate((knots, mids))[inside]
     if params.size == 0:
         return []
-    nudge = _NUDGE * env.eps / length
+    nudge = _NUDGE * eps / length
     t0, t1 = float(params.min()), float(params.max())
     out = [t0, t1]
     if t0 > 0.0:
@@ -319,7 +366,7 @@ def _visible_interval(env: Environment, k: int, a: FloatArray, b: FloatArray) ->
     return out
 
 
-def shadow_union_along_path(env: Environment, k: int, polyline: Any) -> ShadowUnion:
+def shadow_union_along_path(env: HasShadowCache, k: int, polyline: Any) -> ShadowUnion:
     """R' of v_k along a polyline: the combined unions of its segments (SPEC.md 4).
 
     Parameters

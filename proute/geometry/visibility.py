@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 import shapely
@@ -39,16 +39,17 @@ from numpy.typing import NDArray
 
 from proute.errors import OutsidePolygon
 from proute.geometry import predicates
+from proute.geometry.core import Boundary
 from proute.geometry.polygon import signed_area
-
-if TYPE_CHECKING:
-    from proute.geometry.environment import Environment
+from proute.geometry.sight import segments_from
 
 __all__ = [
+    "HasVisibilityIndex",
     "VisibilityIndex",
     "star_region_contains",
     "star_region_ring",
     "vertex_visibility",
+    "vertex_visibility_shapes",
     "visibility_polygon",
     "visible_mask",
 ]
@@ -63,6 +64,8 @@ class VisibilityIndex:
 
     Attributes
     ----------
+    boundary
+        The polygon (the frozen core) the index was built for.
     triangles
         (t, 3) vertex indices of a triangulation of P, each triangle CCW.
     third
@@ -78,8 +81,17 @@ class VisibilityIndex:
         (t, 2) bounding boxes of the triangles (degenerate triangles need them).
     vertex_rings
         Lazily filled cache ``k -> Vis(v_k)`` (see :func:`vertex_visibility`).
+    vertex_shapes
+        Lazily filled cache ``k -> Vis(v_k)`` as prepared shapely polygons, exact and
+        grown by 10 eps (see :func:`vertex_visibility_shapes`).
+
+    Notes
+    -----
+    The two caches are declared fields of this frozen index (dicts filled by this
+    module's functions), so nothing is patched onto the environment (issue 14).
     """
 
+    boundary: Boundary = field(repr=False)
     triangles: IntArray
     third: dict[tuple[int, int], int]
     xs: list[float]
@@ -89,10 +101,14 @@ class VisibilityIndex:
     lo: FloatArray
     hi: FloatArray
     vertex_rings: dict[int, FloatArray] = field(default_factory=dict, repr=False)
+    vertex_shapes: dict[int, tuple[shapely.Polygon, shapely.Polygon]] = field(
+        default_factory=dict, repr=False
+    )
 
     @classmethod
-    def build(cls, vertices: FloatArray) -> VisibilityIndex:
-        """Triangulate the CCW ring ``vertices`` and index the triangles' edges."""
+    def build(cls, boundary: Boundary) -> VisibilityIndex:
+        """Triangulate the polygon's CCW ring and index the triangles' edges."""
+        vertices = boundary.vertices
         triangles = _triangulate(vertices)
         third: dict[tuple[int, int], int] = {}
         for i, j, k in triangles.tolist():
@@ -106,6 +122,7 @@ class VisibilityIndex:
         normals = np.stack([-edges[..., 1], edges[..., 0]], axis=-1) / lengths[..., None]
         offsets = np.einsum("tkj,tkj->tk", normals, corners)
         return cls(
+            boundary=boundary,
             triangles=triangles,
             third=third,
             xs=vertices[:, 0].tolist(),
@@ -186,11 +203,25 @@ def _in_closed_triangle(
 
 
 # --------------------------------------------------------------------------- queries
-def _index(env: Environment) -> VisibilityIndex:
-    return env._visibility_index
+class HasVisibilityIndex(Protocol):
+    """What the queries take: anything that caches its polygon's :class:`VisibilityIndex`.
+
+    :class:`~proute.geometry.Environment` is one (``env.visibility_index``, a declared
+    cached property). The index knows its :class:`~proute.geometry.core.Boundary`, so
+    this module needs nothing else of the environment and never imports it.
+    """
+
+    @property
+    def visibility_index(self) -> VisibilityIndex:
+        """The polygon's triangulation and per-vertex caches (built once)."""
+        ...
 
 
-def visibility_polygon(env: Environment, point: Any) -> FloatArray:
+def _index(env: HasVisibilityIndex) -> VisibilityIndex:
+    return env.visibility_index
+
+
+def visibility_polygon(env: HasVisibilityIndex, point: Any) -> FloatArray:
     """Vis(x), the visibility polygon of ``point`` in P (SPEC.md section 3).
 
     Parameters
@@ -213,17 +244,17 @@ def visibility_polygon(env: Environment, point: Any) -> FloatArray:
     """
     z = np.asarray(point, dtype=float).reshape(2)
     index = _index(env)
-    found = index.locate(z, env.eps)
+    found = index.locate(z, index.boundary.eps)
     if found.size == 0:
         raise OutsidePolygon(
             f"query point ({z[0]:g}, {z[1]:g}) is not in the polygon",
             point=[float(z[0]), float(z[1])],
         )
-    return _visibility_from(env, index, z, found)
+    return _visibility_from(index.boundary, index, z, found)
 
 
 def _visibility_from(
-    env: Environment, index: VisibilityIndex, z: FloatArray, found: IntArray
+    env: Boundary, index: VisibilityIndex, z: FloatArray, found: IntArray
 ) -> FloatArray:
     """Vis(z) given the triangles that contain z."""
     cones, on_boundary = _start_cones(env, index, z, found)
@@ -234,7 +265,7 @@ def _visibility_from(
 
 
 def _start_cones(
-    env: Environment, index: VisibilityIndex, z: FloatArray, found: IntArray
+    env: Boundary, index: VisibilityIndex, z: FloatArray, found: IntArray
 ) -> tuple[list[tuple[int, int]], bool]:
     """The initial cones (edges of the containing triangles that z is not on), CCW.
 
@@ -273,7 +304,7 @@ def _origin_segment_distance(ax: float, ay: float, bx: float, by: float) -> floa
     return math.hypot(ax + t * ex, ay + t * ey)
 
 
-def _exterior_angle(env: Environment, z: FloatArray, edge: tuple[int, int]) -> float:
+def _exterior_angle(env: Boundary, z: FloatArray, edge: tuple[int, int]) -> float:
     """A direction (angle) from boundary point z that points out of P.
 
     At a vertex it is the bisector of the exterior angle; on an edge's interior, the
@@ -401,7 +432,7 @@ def _clean_ring(points: list[tuple[float, float]], eps: float) -> FloatArray:
     return np.array(ring, dtype=float).reshape(-1, 2)
 
 
-def vertex_visibility(env: Environment, k: int) -> FloatArray:
+def vertex_visibility(env: HasVisibilityIndex, k: int) -> FloatArray:
     """Vis(v_k), cached per vertex on the environment (used by star regions and R').
 
     Parameters
@@ -420,13 +451,44 @@ def vertex_visibility(env: Environment, k: int) -> FloatArray:
     if ring is None:
         index = _index(env)
         fan = np.nonzero((index.triangles == k).any(axis=1))[0]
-        ring = _visibility_from(env, index, env.vertices[k], fan)
+        ring = _visibility_from(index.boundary, index, index.boundary.vertices[k], fan)
         ring.setflags(write=False)
         cache[k] = ring
     return ring
 
 
-def visible_mask(env: Environment, point: Any, targets: Any) -> NDArray[np.bool_]:
+def vertex_visibility_shapes(
+    env: HasVisibilityIndex, k: int
+) -> tuple[shapely.Polygon, shapely.Polygon]:
+    """Vis(v_k) as prepared shapely polygons: exact, and grown by 10 eps (cached).
+
+    The shadows (:mod:`proute.geometry.shadows`) and the speed table's pocket bounds
+    (:mod:`proute.speeds`) test points and route edges against them: a point outside
+    the grown one does not see v_k, one inside the exact one does (SPEC.md 3, 4).
+
+    Parameters
+    ----------
+    env
+        The environment.
+    k
+        Vertex index.
+
+    Returns
+    -------
+    (exact, grown): the ring of :func:`vertex_visibility` and its 10 eps buffer.
+    """
+    index = _index(env)
+    shapes = index.vertex_shapes.get(k)
+    if shapes is None:
+        exact = shapely.Polygon(vertex_visibility(env, k))
+        grown = exact.buffer(10 * index.boundary.eps)
+        shapely.prepare(exact)
+        shapely.prepare(grown)
+        shapes = index.vertex_shapes[k] = (exact, grown)
+    return shapes
+
+
+def visible_mask(env: HasVisibilityIndex, point: Any, targets: Any) -> NDArray[np.bool_]:
     """Line of sight from one point to many (SPEC.md sections 0 and 3).
 
     Parameters
@@ -446,10 +508,11 @@ def visible_mask(env: Environment, point: Any, targets: Any) -> NDArray[np.bool_
     """
     ring = visibility_polygon(env, point)
     pts = np.asarray(targets, dtype=float).reshape(-1, 2)
-    return predicates.points_in_polygon(pts, ring, np.roll(ring, -1, axis=0), env.eps)
+    eps = _index(env).boundary.eps
+    return predicates.points_in_polygon(pts, ring, np.roll(ring, -1, axis=0), eps)
 
 
-def star_region_contains(env: Environment, k: int, points: Any) -> NDArray[np.bool_]:
+def star_region_contains(env: Boundary, k: int, points: Any) -> NDArray[np.bool_]:
     """Whether points lie in R(v_k), exactly (needles included), SPEC.md section 2.
 
     Parameters
@@ -468,13 +531,13 @@ def star_region_contains(env: Environment, k: int, points: Any) -> NDArray[np.bo
     """
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     out = env.in_wedge(k, pts)
-    v = env.vertices[k]
-    for i in np.nonzero(out)[0]:
-        out[i] = env.segment_in_polygon(v, pts[i])
+    # the closed-P line of sight (proute.geometry.sight), for the points in the wedge
+    wedge = np.nonzero(out)[0]
+    out[wedge] = segments_from(env, env.vertices[k], pts[wedge])
     return out
 
 
-def star_region_ring(env: Environment, k: int) -> FloatArray:
+def star_region_ring(env: HasVisibilityIndex, k: int) -> FloatArray:
     """R(v_k) = Vis(v_k) ∩ closed wedge of C+(v_k), C-(v_k) (SPEC.md section 2).
 
     Parameters
@@ -498,11 +561,12 @@ def star_region_ring(env: Environment, k: int) -> FloatArray:
     (a simple polygon) omits. Use :func:`star_region_contains` for membership: it is
     exact, needles included.
     """
-    v = env.vertices[k]
-    d_plus, d_minus = env.wedge_directions(k)
+    boundary = _index(env).boundary
+    v = boundary.vertices[k]
+    d_plus, d_minus = boundary.wedge_directions(k)
     mid = d_plus + d_minus
     mid = mid / np.hypot(*mid)
-    reach = 2.0 * env.diam
+    reach = 2.0 * boundary.diam
     wedge = shapely.Polygon(
         v + reach * np.array([[0.0, 0.0], d_plus, d_plus + mid, d_minus + mid, d_minus])
     )

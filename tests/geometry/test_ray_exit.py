@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from proute import Environment
-from proute.geometry import environment as environment_module
+from proute.geometry import cuts as environment_module
 from proute.geometry.predicates import ray_exit_reference
 from tests.scenes import SCENE_NAMES, SCENES, shared_polygons
 from tests.strategies import (
