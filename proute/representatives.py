@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from proute.geometry import Environment
 from proute.geometry.predicates import cross2
+from proute.geometry.visibility import vertex_seen_by
 from proute.route import Representative, Route
 
 __all__ = ["RepresentativeResult", "assign_representatives", "insert_point"]
@@ -91,13 +92,6 @@ def _cut_crossings(
     for k in np.nonzero(ok)[0].tolist():
         out.append((p[k] + np.clip(t[k], 0.0, 1.0) * d[k], k))
     return out
-
-
-def _sees_vertex(env: Environment, route: Route, k: int) -> bool:
-    """Whether some point of the route sees reflex vertex k (route ∩ Vis(v_k) ≠ ∅)."""
-    vis = shapely.Polygon(env.visibility_polygon(env.vertices[k])).buffer(10 * env.eps)
-    geom = _route_geometry(route)
-    return bool(vis.intersects(geom))
 
 
 def _route_geometry(route: Route) -> shapely.Geometry:
@@ -177,6 +171,6 @@ def assign_representatives(env: Environment, route: Route) -> RepresentativeResu
         if found is not None:
             route, vertex = found
             reps.append(Representative(k, vertex, None))
-        elif _sees_vertex(env, route, k):
+        elif vertex_seen_by(env, k, _route_geometry(route)):
             needs_growth.append(k)
     return RepresentativeResult(route.with_representatives(reps), tuple(needs_growth))

@@ -19,7 +19,11 @@ Vis(x), :func:`proute.geometry.visibility.visible_mask`) is this meaning compute
 Vis(x): it agrees except within ``eps`` of Vis(x)'s boundary and on its needles
 (zero-area spikes), see :mod:`proute.geometry.visibility`. The game's grid has the same
 meaning vectorised over boundary sites (:func:`proute.game.grid.sees_many`, tested
-against :func:`segment_in_polygon`).
+against :func:`segment_in_polygon`), and the RRT's validity checker decides most
+segments with a grid of edges and asks :func:`segment_in_polygon` about every contact
+(:class:`proute.rrt.ValidityChecker`). *v_k seen from some point of a set* (a route,
+a segment) is Vis(v_k) met: :func:`proute.geometry.visibility.vertex_seen_by` and
+:func:`~proute.geometry.visibility.vertex_visibility_shapes` (shadows, speed bounds).
 
 Grown P (the geodesic index's predicate)
 ----------------------------------------
@@ -36,7 +40,8 @@ evaluations, the same booleans:
   (:mod:`proute.geometry.fan`); 13-33x cheaper than GEOS;
 - :func:`proute.geometry.batch.covers_segments`: GEOS without shapely's wrappers.
 
-The geodesic index (``env.geodesic.sees``) and tracking use this meaning.
+The geodesic index (``env.geodesic.sees``) and tracking use this meaning; tracking's own
+compiled loops call the fan's kernels (:data:`grown_locate`, :data:`grown_segment`).
 
 Layering: this module reads only the edge arrays and ``eps`` (:class:`PolygonEdges`),
 so it sits below the frozen core (:mod:`proute.geometry.core`), which calls it.
@@ -52,12 +57,14 @@ from numpy.typing import NDArray
 
 from proute.geometry import predicates
 from proute.geometry.batch import grown_polygon, segments_in_polygon
-from proute.geometry.fan import FanSight
+from proute.geometry.fan import FanSight, _locate, _segment
 
 __all__ = [
     "FanSight",
     "PolygonEdges",
+    "grown_locate",
     "grown_polygon",
+    "grown_segment",
     "sees_grown",
     "sees_grown_from",
     "segment_in_polygon",
@@ -67,6 +74,15 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
+
+#: :class:`FanSight`'s compiled kernels, public for callers that run them inside their
+#: own compiled loops (tracking's memoised sight rows): ``grown_locate(x, y, cx, cy, dx,
+#: dy, side)`` locates a point against the grown rings (1 interior, 0 exterior, -1
+#: undecided) and fills ``side``; ``grown_segment(x, y, bx, by, cx, cy, dx, dy, side)``
+#: then decides [x, b] (1 covered, 0 not, -1 undecided: ask
+#: :func:`segments_in_grown`). See :mod:`proute.geometry.fan`.
+grown_locate = _locate
+grown_segment = _segment
 
 
 class PolygonEdges(Protocol):

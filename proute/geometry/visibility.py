@@ -48,6 +48,7 @@ __all__ = [
     "VisibilityIndex",
     "star_region_contains",
     "star_region_ring",
+    "vertex_seen_by",
     "vertex_visibility",
     "vertex_visibility_shapes",
     "visibility_polygon",
@@ -486,6 +487,34 @@ def vertex_visibility_shapes(
         shapely.prepare(grown)
         shapes = index.vertex_shapes[k] = (exact, grown)
     return shapes
+
+
+def vertex_seen_by(env: HasVisibilityIndex, k: int, geometry: shapely.Geometry) -> bool:
+    """Whether some point of ``geometry`` sees v_k: it meets Vis(v_k) grown by 10 eps.
+
+    The closed-P meaning of :mod:`proute.geometry.sight` for a set of viewpoints (a
+    route), with 10 eps of slack so that a route grazing Vis(v_k)'s boundary counts
+    (SPEC.md section 6: every reflex vertex the route sees needs a representative).
+
+    Parameters
+    ----------
+    env
+        The environment.
+    k
+        Vertex index.
+    geometry
+        A shapely geometry (the route's segments or points).
+
+    Notes
+    -----
+    Vis(v_k) is :func:`visibility_polygon` at v_k's position, not the cached
+    :func:`vertex_visibility` (which starts from the triangles at v_k only): this is
+    the representatives' predicate as it was, kept to the bit (issue 14).
+    """
+    boundary = _index(env).boundary
+    ring = visibility_polygon(env, np.asarray(boundary.vertices[k], dtype=float))
+    vis = shapely.Polygon(ring).buffer(10 * boundary.eps)
+    return bool(vis.intersects(geometry))
 
 
 def visible_mask(env: HasVisibilityIndex, point: Any, targets: Any) -> NDArray[np.bool_]:
