@@ -11,7 +11,7 @@ through vertices, segments along collinear walls, grazing a reflex vertex) witho
 special cases.
 
 These are plain numpy kernels over the edge arrays ``starts`` (n, 2) and ``ends`` (n, 2)
-(edge k runs from ``starts[k]`` to ``ends[k]``); :class:`proute.geometry.Environment`
+(edge k runs from ``starts[k]`` to ``ends[k]``); :class:`proute.geometry.core.Boundary`
 owns the arrays and wraps the kernels.
 """
 
