@@ -46,6 +46,7 @@ from proute.geometry.sight import segments_from
 __all__ = [
     "HasVisibilityIndex",
     "VisibilityIndex",
+    "grown_visibility_polygon",
     "star_region_contains",
     "star_region_ring",
     "vertex_seen_by",
@@ -512,9 +513,26 @@ def vertex_seen_by(env: HasVisibilityIndex, k: int, geometry: shapely.Geometry) 
     the representatives' predicate as it was, kept to the bit (issue 14).
     """
     boundary = _index(env).boundary
-    ring = visibility_polygon(env, np.asarray(boundary.vertices[k], dtype=float))
-    vis = shapely.Polygon(ring).buffer(10 * boundary.eps)
+    vis = grown_visibility_polygon(env, np.asarray(boundary.vertices[k], dtype=float))
     return bool(vis.intersects(geometry))
+
+
+def grown_visibility_polygon(env: HasVisibilityIndex, point: Any) -> shapely.Polygon:
+    """Vis(x) as a shapely polygon grown by 10 eps (not prepared, not cached).
+
+    The tolerance of Algorithm 3 and of the representatives (SPEC.md sections 3, 6): a
+    geometry that meets it has a point that sees x, up to 10 eps. Tracking's start and
+    its nearest seeing route point build the same polygon.
+
+    Parameters
+    ----------
+    env
+        The environment.
+    point
+        (2,) a point of P.
+    """
+    ring = visibility_polygon(env, point)
+    return shapely.Polygon(ring).buffer(10 * _index(env).boundary.eps)
 
 
 def visible_mask(env: HasVisibilityIndex, point: Any, targets: Any) -> NDArray[np.bool_]:
