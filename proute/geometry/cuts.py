@@ -21,6 +21,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+# _chain_inner_kernel: the core's compiled chain walk, which the cuts' compiled pass
+# calls from inside its own kernel (a package-internal name, not API)
 from proute.geometry.core import Boundary, Pocket, _chain_inner_kernel
 from proute.jit import njit
 
