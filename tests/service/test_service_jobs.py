@@ -40,10 +40,14 @@ MEDIUM: dict[str, Any] = {
 #: with the pursuit game on a grid of ~2000 squares (side 0.278; the game took 9.9 of 13.3 s
 #: on an idle machine). Without the game the plan took 3.3 s once the refiner and the
 #: geometry got faster (issue 15), and the disconnect test's 4 s client timeout never fired.
+#: Its whole-plan budget is generous (300 s) so that a loaded machine (the game took 57 s
+#: of 70 s at load 6-12) does not turn the job into a budget failure before a test kills,
+#: cancels or disconnects it: these tests are about leases and cancellation, not time.
 LONG: dict[str, Any] = {
     **MEDIUM,
     "polygon": comb(16),
     "game": {"enabled": True, "resolution": 0.278},
+    "time_limit_s": 300,
 }
 SECRET = "s3cret-shared-by-every-replica"
 _REPLICA = itertools.count()
