@@ -1,7 +1,9 @@
 """plan(polygon, options) -> Plan, stage by stage (SPEC.md section 8).
 
 Order: rrt -> pruned -> (representatives completed) -> simplified. The refined stage is
-added by package ``optim`` (which imports this module, never the reverse).
+added by ``optim.refine``, and ``optim.pipeline`` composes the whole pipeline (plan ->
+refine -> game -> guard start -> document); package ``optim`` imports this module, never
+the reverse. The plan document's fields are written by :mod:`proute.document`.
 
 Every stage records its tree, vertex count, length, v' and seconds. The v' of the rrt
 stage is the v' of its pair paths between the pruned tree's representatives: pruning
@@ -19,8 +21,8 @@ from typing import Any
 
 import numpy as np
 import shapely
-from numpy.typing import NDArray
 
+from proute.document import plan_to_dict
 from proute.errors import InvalidOption, PlannerExhausted
 from proute.geometry import Environment
 from proute.prune import prune
@@ -32,10 +34,6 @@ from proute.speeds import SpeedReport, compute_speeds
 
 __all__ = ["Plan", "Stage", "plan"]
 
-FloatArray = NDArray[np.float64]
-VERSION = "0.1.0"
-#: Stage trees larger than this are not embedded in the plan document (Stage.to_dict).
-MAX_STAGE_ROUTE_VERTICES = 5000
 #: Stage status when the plan's time budget ran out (issue 15).
 BUDGET_EXHAUSTED = "budget_exhausted"
 #: Plan.extras key: seconds of the final route's pair table (not in the document; the
@@ -71,32 +69,6 @@ class Stage:
     seconds: float
     status: str = "done"
 
-    def to_dict(self) -> dict[str, Any]:
-        """The stage's entry in the plan document's ``stages`` list.
-
-        Each entry carries its tree (``route``, the same shape as the document's
-        ``route``) so viewers can draw every stage; a tree over
-        :data:`MAX_STAGE_ROUTE_VERTICES` vertices (a large RRT) is left out, with
-        ``route: null`` and ``route_omitted`` saying why, to keep documents small.
-        """
-        out: dict[str, Any] = {
-            "name": self.name,
-            "vertices": self.route.n_vertices,
-            "length": self.route.length,
-            "v_prime": None if math.isinf(self.v_prime) else self.v_prime,
-            "seconds": self.seconds,
-            "status": self.status,
-        }
-        if self.route.n_vertices <= MAX_STAGE_ROUTE_VERTICES:
-            out["route"] = self.route.to_dict()
-        else:
-            out["route"] = None
-            out["route_omitted"] = (
-                f"the {self.name} tree has {self.route.n_vertices} vertices "
-                f"(more than {MAX_STAGE_ROUTE_VERTICES})"
-            )
-        return out
-
 
 @dataclass(frozen=True, eq=False)
 class Plan:
@@ -120,10 +92,9 @@ class Plan:
         Samples drawn by Algorithm 1 (including any extension for representatives).
     unserved
         Reflex vertices the route sees whose R(v) it never met (v' unbounded then).
-    guard_start
-        Algorithm 3's start for ``intruder_start`` (set by the tracking module).
     extras
-        Further report sections (``refinement``, ``game``, ``guard_start_reason``).
+        Further report sections (``refinement``, ``game``, a footprint's ``robot_radius``
+        and ``unguarded``; :func:`proute.document.plan_to_dict` writes them).
     route_env
         Footprint only (issue 18): the route region P (-) r, where every route edge must
         lie (the refiner's corridors use it); None: the route may use all of P.
@@ -137,7 +108,6 @@ class Plan:
     intruder_speed: float
     rrt_iterations: int = 0
     unserved: tuple[int, ...] = ()
-    guard_start: FloatArray | None = None
     extras: Mapping[str, Any] = field(default_factory=dict)
     route_env: Environment | None = None
 
@@ -162,41 +132,8 @@ class Plan:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """The plan document of API.md (without ``plan_id``, which the service adds)."""
-        env = self.env
-        doc: dict[str, Any] = {
-            "polygon": env.vertices.tolist(),
-            "reflex_vertices": list(env.reflex_vertices),
-            "essential_cuts": [
-                {
-                    "id": cid,
-                    "reflex_vertex": cut.vertex,
-                    "kind": cut.kind,
-                    "segment": cut.segment.tolist(),
-                    "vertex": self.route.coverage.get(cid),
-                }
-                for cid, cut in enumerate(env.essential_cuts)
-            ],
-            "route": self.route.to_dict(),
-            "speeds": self.speeds.to_dict(),
-            "stages": [s.to_dict() for s in self.stages],
-            "unserved_reflex_vertices": list(self.unserved),
-            "intruder_speed": self.intruder_speed,
-            "seed": self.seed,
-            "version": VERSION,
-        }
-        if "intruder_start" in self.extras:
-            doc["guard_start"] = None if self.guard_start is None else self.guard_start.tolist()
-            if self.guard_start is None:
-                doc["guard_start_reason"] = self.extras.get("guard_start_reason")
-        if "robot_radius" in self.extras:  # issue 18; absent for a point guard
-            doc["robot_radius"] = self.extras["robot_radius"]
-            doc.setdefault("summary", {})["unguarded"] = self.extras["unguarded"]
-        for key in ("refinement", "game"):
-            if key in self.extras:
-                target = doc["speeds"] if key == "game" else doc
-                target[key] = self.extras[key]
-        return doc
+        """The plan document of docs/api.md (:func:`proute.document.plan_to_dict`)."""
+        return plan_to_dict(self)
 
 
 def _convex_plan(

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Representative", "Route", "TreeIndex"]
+__all__ = ["Representative", "Route", "TreeIndex", "edge_index"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -137,16 +137,20 @@ class Route:
         )
         return Route(self.vertices[keep_arr], e, coverage, reps)
 
-    def to_dict(self) -> dict[str, Any]:
-        """The ``route`` object of the plan document (API.md)."""
-        return {
-            "vertices": self.vertices.tolist(),
-            "edges": self.edges.tolist(),
-            "representatives": [
-                {"reflex_vertex": r.reflex_vertex, "cut": r.cut, "vertex": r.vertex}
-                for r in self.representatives
-            ],
-        }
+
+def edge_index(edges: Any) -> dict[tuple[int, int], int]:
+    """The edge-id map of a tree: ``(min(a, b), max(a, b)) -> e`` for every edge e = (a, b).
+
+    The one copy of it (issue 14): the speed table, tracking and the refiner turn tree
+    paths (vertex sequences, :meth:`TreeIndex.path`) into edge ids with it.
+
+    Parameters
+    ----------
+    edges
+        (E, 2) vertex index pairs (:attr:`Route.edges`).
+    """
+    pairs = edges.tolist() if hasattr(edges, "tolist") else edges
+    return {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(pairs)}
 
 
 class TreeIndex:

@@ -33,7 +33,7 @@ from proute.geometry.environment import Pocket
 # the prepared Vis(v) shapes of the shadow module (cached on the environment), shared so
 # that the bounds and the exact shadows test visibility against the same polygons
 from proute.geometry.shadows import ShadowUnion, _vis_shapes, shadow_extremes_along_segment
-from proute.route import Route
+from proute.route import Route, edge_index
 
 __all__ = [
     "EdgeShadows",
@@ -176,7 +176,7 @@ class EdgeShadows:
         self.env = env
         self.route = route
         self.cache: dict[tuple[int, int], ShadowUnion] = {}
-        self.edge_id = {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(route.edges.tolist())}
+        self.edge_id = edge_index(route.edges)
 
     def get(self, k: int, edge: int) -> ShadowUnion:
         key = (k, edge)

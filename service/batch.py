@@ -415,7 +415,7 @@ def _time_limit(request: BatchRequest, time_limit_s: float | None) -> float:
 
 def _existing_document(out_dir: Path, request: BatchRequest) -> dict[str, Any] | None:
     """The valid document of ``request`` already in ``out_dir``, or None (see Resume)."""
-    from proute.pipeline import VERSION
+    from proute.document import VERSION
 
     assert request.document is not None and request.body is not None
     path = out_dir / request.document

@@ -200,33 +200,25 @@ def build_game_grid(document: dict[str, Any]) -> Any:
     """The pursuit game's grid of a stored plan (issue 8), as ``speeds.game`` was computed.
 
     Uses the document's polygon, route, ``intruder_speed`` (default 1.0) and
-    ``speeds.game.resolution``; the other discretisation options are the defaults of
-    :func:`proute.game.build_grid` (the ones :func:`proute.game.attach_game` used).
+    ``speeds.game.resolution``, read by :func:`proute.document.read_plan`; the other
+    discretisation options are the defaults of :func:`proute.game.build_grid` (the ones
+    :func:`proute.game.attach_game` used).
 
     Raises
     ------
     InvalidState
         A malformed document.
     """
-    import numpy as np
-
+    from proute.document import read_plan
     from proute.errors import InvalidState
     from proute.game import build_grid
-    from proute.geometry import Environment
-    from proute.route import Route
 
-    try:
-        env = Environment(document["polygon"])
-        route_doc = document["route"]
-        route = Route(
-            np.asarray(route_doc["vertices"], dtype=float).reshape(-1, 2),
-            np.asarray(route_doc["edges"], dtype=np.int64).reshape(-1, 2),
-        )
-        resolution = float(document["speeds"]["game"]["resolution"])
-        intruder_speed = float(document.get("intruder_speed", 1.0))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InvalidState(f"malformed plan document: {exc!r}") from exc
-    return build_grid(env, route, resolution=resolution, intruder_speed=intruder_speed)
+    plan = read_plan(document)
+    if plan.game_resolution is None:
+        raise InvalidState("malformed plan document: no speeds.game (planned without the game)")
+    return build_grid(
+        plan.env, plan.route, resolution=plan.game_resolution, intruder_speed=plan.intruder_speed
+    )
 
 
 async def _game_get(cache: ContextCache, key: tuple[Any, ...], build: Any) -> Any:

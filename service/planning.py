@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import importlib
 import json
-import math
 import os
 import signal
 import threading
@@ -24,8 +23,8 @@ from collections.abc import Callable, Mapping
 from types import FrameType, ModuleType
 from typing import Any, ClassVar
 
+from proute.document import encode_document, finish_document, finite
 from proute.errors import OutsidePolygon, PlannerExhausted, ProuteError
-from service.document import finish_document
 from service.schemas import PlanRequest
 
 __all__ = [
@@ -65,24 +64,6 @@ def _refiner() -> Callable[..., Any] | None:
     if isinstance(refine, ModuleType):  # ``optim.refine`` is the module, not re-exported
         refine = getattr(refine, "refine", None)
     return refine if callable(refine) else None
-
-
-def finite(value: Any) -> Any:
-    """A JSON-ready copy of ``value`` with NaN and infinities replaced by None."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [finite(v) for v in value]
-    if hasattr(value, "tolist"):
-        return finite(value.tolist())
-    return value
-
-
-def encode_document(doc: Mapping[str, Any]) -> bytes:
-    """The stored and served bytes of a document (compact, strictly finite JSON)."""
-    return json.dumps(finite(dict(doc)), separators=(",", ":"), allow_nan=False).encode()
 
 
 def with_plan_id(plan_id: str, encoded: bytes) -> bytes:
@@ -273,7 +254,7 @@ def plan_document(
     if req.intruder_start is not None:
         report.on_step("guard_start", max(report.progress, 0.95))
         _guard_start(doc, list(req.intruder_start))
-    # issue 17: summary and warnings added, stage trees only on request (service.document)
+    # issue 17: summary and warnings added, stage trees only on request (proute.document)
     return finish_document(doc, ring=req.ring(), include=req.include)
 
 

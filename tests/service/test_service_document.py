@@ -14,7 +14,7 @@ import httpx
 import pytest
 from svc_helpers import L_SHAPE, SQUARE
 
-from service.document import TREES_OMITTED, lonlat_warning, plan_summary
+from proute.document import TREES_OMITTED, lonlat_warning, plan_summary
 from service.planning import plan_document
 
 FAST = {"seed": 1, "refine": {"enabled": False}}
