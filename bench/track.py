@@ -7,7 +7,7 @@ evenly spread subset: in every set, sorted by (n, name), ``--per-set`` polygons 
 spaced ranks (first, last and between), 4 per set = 24 polygons over 6 sets; ``--all``
 runs every eligible polygon.
 
-Per polygon: ``plan(vertices, seed=1)`` then ``optim.refine(plan, seed=1,
+Per polygon: ``plan(vertices, seed=1)`` then ``optim.refine(plan,
 time_limit_s=--refine-limit)``, then every intruder strategy for ``--steps`` steps at
 v_g = v' and v_g = 0.5 v' with the selection rules of Algorithm 4 (``paper``: fastest
 approach; ``urgent``: least slack; ``margin``: the default), intruder seed ``--seed``. Prints:
@@ -108,7 +108,7 @@ def load_plan(
     # seeded, so a larger limit gives the plan an idle machine would give
     p = plan(vertices, seed=1, rrt={"time_limit_s": rrt_limit})
     t1 = time.perf_counter()
-    r = refine(p, seed=1, time_limit_s=refine_limit)
+    r = refine(p, time_limit_s=refine_limit)
     t2 = time.perf_counter()
     info = {
         "n": len(vertices),

@@ -54,9 +54,9 @@ import itertools
 import math
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import StrEnum
-from typing import Any
+from typing import Any, ClassVar
 
 import casadi as ca
 import numpy as np
@@ -70,7 +70,16 @@ from proute.pipeline import BUDGET_EXHAUSTED, TABLE_SECONDS, Plan, Stage
 from proute.route import Route
 from proute.speeds import SpeedReport, compute_speeds
 
-__all__ = ["RefineOptions", "StopReason", "refine"]
+__all__ = [
+    "CollapseReport",
+    "InnerSolve",
+    "PhaseReport",
+    "RefineOptions",
+    "RefineReport",
+    "StopReason",
+    "UnboundedReport",
+    "refine",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -172,6 +181,234 @@ class StopReason(StrEnum):
             StopReason.NOT_MOVABLE,
             StopReason.ZERO,
         )
+
+
+# ------------------------------------------------------------------------------ report
+def _v(x: float) -> float | None:
+    """A v' as the plan document writes it: null when unbounded."""
+    return None if math.isinf(x) else float(x)
+
+
+@dataclass(frozen=True)
+class InnerSolve:
+    """One outer iteration: its inner ipopt solve and what became of its candidate.
+
+    Attributes
+    ----------
+    iteration, phase
+        Outer iteration (over both phases) and trust-region run (1: the restart).
+    trust_radius
+        Delta in user units.
+    status, ipopt_iterations
+        ipopt's return status (or ``"exception: ..."``) and iteration count.
+    pinned_vertices
+        Vertices held fixed for want of room (:func:`_pinned`).
+    accepted
+        Whether the candidate became the route.
+    inexact
+        An ipopt run stopped by a budget whose last iterate was checked (``accept_inexact``).
+    reason
+        Why the candidate was rejected (None when accepted).
+    v_prime, n_unbounded
+        The exact v' (``math.inf`` when unbounded) and unbounded pair count of the
+        candidate; None when it was not scored (a failed solve, an inadmissible route).
+    """
+
+    iteration: int
+    phase: int
+    trust_radius: float
+    status: str
+    ipopt_iterations: int
+    pinned_vertices: int
+    accepted: bool = False
+    inexact: bool = False
+    reason: str | None = None
+    v_prime: float | None = None
+    n_unbounded: int | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``refinement.inner_solves`` entry (optional keys only when they apply)."""
+        out: dict[str, Any] = {
+            "iteration": self.iteration,
+            "phase": self.phase,
+            "trust_radius": self.trust_radius,
+            "status": self.status,
+            "ipopt_iterations": self.ipopt_iterations,
+            "pinned_vertices": self.pinned_vertices,
+            "accepted": self.accepted,
+        }
+        if self.inexact:
+            out["inexact"] = True
+        if self.v_prime is not None:
+            out["v_prime"] = _v(self.v_prime)
+            out["n_unbounded"] = self.n_unbounded
+        if self.reason is not None:
+            out["reason"] = self.reason
+        return out
+
+
+@dataclass(frozen=True)
+class PhaseReport:
+    """One trust-region run (phase 0, then the restart of ``RefineOptions.restart``)."""
+
+    phase: int
+    v_prime_before: float
+    v_prime_after: float
+    accepted_steps: int
+    stop_reason: StopReason
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``refinement.phases`` entry."""
+        return {
+            "phase": self.phase,
+            "v_prime_before": _v(self.v_prime_before),
+            "v_prime_after": _v(self.v_prime_after),
+            "accepted_steps": self.accepted_steps,
+            "stop_reason": self.stop_reason.value,
+        }
+
+
+@dataclass(frozen=True)
+class CollapseReport:
+    """The final polish (:func:`_collapse_short_edges`).
+
+    ``v_prime`` is the exact v' of the collapsed route (``math.inf`` when unbounded), None
+    when no admissible collapse was scored.
+    """
+
+    tried: bool = False
+    accepted: bool = False
+    v_prime: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``refinement.collapse`` object."""
+        out: dict[str, Any] = {"tried": self.tried, "accepted": self.accepted}
+        if self.v_prime is not None:
+            out["v_prime"] = _v(self.v_prime)
+        return out
+
+
+@dataclass(frozen=True)
+class UnboundedReport:
+    """How the unbounded pairs (D_ij = 0) were handled (module docstring)."""
+
+    pairs_before: int
+    pairs_after: int
+    unserved_reflex_vertices: tuple[int, ...]
+    note: str
+
+    METHOD: ClassVar[str] = (
+        "unbounded pairs (D_ij = 0) are attacked first: the inner objective adds the mean "
+        "tree-path length of those pairs (shorter paths sweep smaller shadow unions), "
+        "finite pairs stay bounded by tau, and a step is accepted when it lowers "
+        "(number of unbounded pairs, largest finite v'_ij) lexicographically"
+    )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``refinement.unbounded`` object."""
+        return {
+            "pairs_before": self.pairs_before,
+            "pairs_after": self.pairs_after,
+            "unserved_reflex_vertices": list(self.unserved_reflex_vertices),
+            "method": self.METHOD,
+            "note": self.note,
+        }
+
+
+@dataclass(frozen=True)
+class RefineReport:
+    """What :func:`refine` did (the plan document's ``refinement``; issue 14 item 4).
+
+    Like an OMPL planner's status, :attr:`stop_reason` says why it stopped. v' values
+    are ``math.inf`` when unbounded (null in :meth:`to_dict`).
+
+    Attributes
+    ----------
+    v_prime_before, v_prime_after, bounded_before, bounded_after
+        v' of the input and the refined route, and whether each is finite.
+    accepted_steps
+        Steps that became the route (both phases).
+    trust_radius_history
+        Delta of every outer iteration, user units.
+    inner_solves
+        One :class:`InnerSolve` per outer iteration.
+    stop_reason
+        Why the last phase stopped.
+    phases
+        One :class:`PhaseReport` per trust-region run.
+    model_builds
+        nlpsol builds (a model is re-used while its structure holds, :class:`_Model`).
+    active_pairs, pairs
+        Pairs that entered the epigraph at some point, and pairs of the final table.
+    collapse
+        The final polish.
+    geometry_seconds, solver_seconds, seconds
+        Wall time in corridors and exact checks, in model building and ipopt, in all.
+    unbounded
+        How unbounded pairs were handled.
+    slide_representatives
+        The option the refiner ran with.
+    seed
+        The refined plan's seed (the refiner itself draws no random numbers).
+    """
+
+    v_prime_before: float
+    v_prime_after: float
+    bounded_before: bool
+    bounded_after: bool
+    accepted_steps: int
+    trust_radius_history: tuple[float, ...]
+    inner_solves: tuple[InnerSolve, ...]
+    stop_reason: StopReason
+    phases: tuple[PhaseReport, ...]
+    model_builds: int
+    active_pairs: int
+    pairs: int
+    collapse: CollapseReport
+    geometry_seconds: float
+    solver_seconds: float
+    seconds: float
+    unbounded: UnboundedReport
+    slide_representatives: bool
+    seed: int | None
+
+    @property
+    def outer_iterations(self) -> int:
+        """Outer iterations run (one inner solve each)."""
+        return len(self.inner_solves)
+
+    @property
+    def converged(self) -> bool:
+        """Whether the trust region converged (:attr:`StopReason.converged`)."""
+        return self.stop_reason.converged
+
+    def to_dict(self) -> dict[str, Any]:
+        """The plan document's ``refinement`` object (docs/api.md; key order is part of it)."""
+        return {
+            "v_prime_before": _v(self.v_prime_before),
+            "v_prime_after": _v(self.v_prime_after),
+            "bounded_before": self.bounded_before,
+            "bounded_after": self.bounded_after,
+            "outer_iterations": self.outer_iterations,
+            "accepted_steps": self.accepted_steps,
+            "trust_radius_history": list(self.trust_radius_history),
+            "inner_solves": [s.to_dict() for s in self.inner_solves],
+            "stop_reason": self.stop_reason.value,
+            "converged": self.converged,
+            "phases": [p.to_dict() for p in self.phases],
+            "model_builds": self.model_builds,
+            "active_pairs": self.active_pairs,
+            "pairs": self.pairs,
+            "collapse": self.collapse.to_dict(),
+            "seconds": {
+                "geometry": self.geometry_seconds,
+                "solver": self.solver_seconds,
+                "total": self.seconds,
+            },
+            "unbounded": self.unbounded.to_dict(),
+            "slide_representatives": self.slide_representatives,
+            "seed": self.seed,
+        }
 
 
 # ----------------------------------------------------------------------------- scoring
@@ -768,23 +1005,12 @@ def _violation(
 
 
 # ------------------------------------------------------------------------------ driver
-def _resolve_seed(seed: int | np.random.Generator | None) -> int | None:
-    if isinstance(seed, np.random.Generator):
-        return None
-    return None if seed is None else int(seed)
-
-
-def _v(x: float) -> float | None:
-    return None if math.isinf(x) else float(x)
-
-
 def refine(
     plan: Plan,
     *,
     slide_representatives: bool = True,
     max_iterations: int = 30,
     time_limit_s: float = 60.0,
-    seed: int | np.random.Generator | None = None,
     options: RefineOptions | None = None,
     progress: Callable[[float], None] | None = None,
 ) -> Plan:
@@ -803,8 +1029,6 @@ def refine(
     time_limit_s
         Wall-clock budget; the best route found so far is returned when it runs out, and
         the stage's status is then ``budget_exhausted`` (issue 15). 0 runs nothing.
-    seed
-        Accepted for API symmetry; the method is deterministic (no randomness is drawn).
     options
         Numerical settings, :class:`RefineOptions`.
     progress
@@ -815,10 +1039,11 @@ def refine(
     Returns
     -------
     Plan
-        With stage ``"refined"`` and ``extras["refinement"]``, the report: v' before and
-        after, outer iterations, accepted steps, trust-radius history (user units), ipopt
-        status and iterations per inner solve, seconds in geometry and in the solver, and
-        how unbounded pairs were handled.
+        With stage ``"refined"`` and ``extras["refinement"]``, the report
+        (:meth:`RefineReport.to_dict`): v' before and after, outer iterations, accepted
+        steps, trust-radius history (user units), ipopt status and iterations per inner
+        solve, seconds in geometry and in the solver, how unbounded pairs were handled,
+        and the :class:`StopReason`.
     """
     opts = options or RefineOptions()
     t_start = time.perf_counter()
@@ -843,7 +1068,7 @@ def refine(
     t_geometry += time.perf_counter() - t0
 
     history: list[float] = []
-    solves: list[dict[str, Any]] = []
+    solves: list[InnerSolve] = []
     models: dict[Any, _Model] = {}
     builds = 0
     # seconds of the last exact table (a step ends with one); before the first, the
@@ -863,7 +1088,7 @@ def refine(
     # Phase 1 (options.restart) restarts the trust region from phase 0's result; both
     # accept only exact decreases of v'.
     phases = [0, 1] if opts.restart else [0]
-    phase_reports: list[dict[str, Any]] = []
+    phase_reports: list[PhaseReport] = []
     iteration = 0
     for phase in phases:
         delta = opts.initial_radius
@@ -967,25 +1192,19 @@ def refine(
             margins = _margins(inner.affine, lo, hi, opts.margin)
             status, success, n_iter, z_new, tau_new = _solve(inner, lo, hi, margins)
             t_solver += time.perf_counter() - t0
-            record: dict[str, Any] = {
-                "iteration": iteration,
-                "phase": phase,
-                "trust_radius": delta * frame.scale,
-                "status": status,
-                "ipopt_iterations": n_iter,
-                "pinned_vertices": inner.n_pinned,
-                "accepted": False,
-            }
+            # the entry is replaced as the candidate advances (solves[-1] = replace(...))
+            solves.append(
+                InnerSolve(iteration, phase, delta * frame.scale, status, n_iter, inner.n_pinned)
+            )
             iteration += 1
-            solves.append(record)
             if progress is not None:
                 spent = (time.perf_counter() - t_start) / time_limit_s
                 progress(min(max(iteration / max(max_iterations, 1), spent), 1.0))
             inexact = not success and z_new is not None and status in _INEXACT
             if inexact and opts.accept_inexact:
-                record["inexact"] = True
+                solves[-1] = replace(solves[-1], inexact=True)
             elif not success or z_new is None:
-                record["reason"] = "ipopt failed"
+                solves[-1] = replace(solves[-1], reason="ipopt failed")
                 delta *= 0.5
                 continue
             t0 = time.perf_counter()
@@ -997,16 +1216,19 @@ def refine(
             last_step = time.perf_counter() - t_table
             t_geometry += time.perf_counter() - t0
             if why is not None or new_score is None:
-                record["reason"] = why
+                solves[-1] = replace(solves[-1], reason=why)
                 delta *= 0.5
                 continue
-            record["v_prime"] = _v(new_score.speeds.v_prime)
-            record["n_unbounded"] = new_score.n_unbounded
+            solves[-1] = replace(
+                solves[-1],
+                v_prime=new_score.speeds.v_prime,
+                n_unbounded=new_score.n_unbounded,
+            )
             if not _better(new_score, current):
-                record["reason"] = "exact v' did not decrease"
+                solves[-1] = replace(solves[-1], reason="exact v' did not decrease")
                 delta *= 0.5
                 continue
-            record["accepted"] = True
+            solves[-1] = replace(solves[-1], accepted=True)
             accepted += 1
             phase_accepted += 1
             step = float(np.max(np.abs(z_new - inner.z_k), initial=0.0))
@@ -1024,18 +1246,18 @@ def refine(
                 delta = min(2.0 * delta, opts.max_radius)
         stop = phase_stop
         phase_reports.append(
-            {
-                "phase": phase,
-                "v_prime_before": _v(phase_start.speeds.v_prime),
-                "v_prime_after": _v(current.speeds.v_prime),
-                "accepted_steps": phase_accepted,
-                "stop_reason": phase_stop,
-            }
+            PhaseReport(
+                phase,
+                phase_start.speeds.v_prime,
+                current.speeds.v_prime,
+                phase_accepted,
+                phase_stop,
+            )
         )
         if max_iterations == 0 or phase_stop in (StopReason.TIME_LIMIT, StopReason.ZERO):
             break
 
-    collapse: dict[str, Any] = {"tried": False, "accepted": False}
+    collapse = CollapseReport()
     in_time = time.perf_counter() - t_start < time_limit_s
     if max_iterations > 0 and current.finite_max > 0.0 and opts.collapse_length > 0.0 and in_time:
         t0 = time.perf_counter()
@@ -1043,42 +1265,44 @@ def refine(
             env, route, slide_cut, base_fixed, opts.collapse_length * frame.scale
         )
         if moved is not None:
-            collapse["tried"] = True
             candidate = route.with_vertices(moved)
+            collapse = CollapseReport(tried=True)
             if _violation(env, candidate, star, watch, plan.route_env) is None:
                 new_score = _score(env, candidate, v_i, unserved)
-                collapse["v_prime"] = _v(new_score.speeds.v_prime)
-                if _better(new_score, current):
+                better = _better(new_score, current)
+                collapse = CollapseReport(True, better, new_score.speeds.v_prime)
+                if better:
                     route, current = candidate, new_score
-                    collapse["accepted"] = True
         t_geometry += time.perf_counter() - t0
 
     final = current
     seconds = time.perf_counter() - t_start
-    report = {
-        "v_prime_before": _v(score_in.speeds.v_prime),
-        "v_prime_after": _v(final.speeds.v_prime),
-        "bounded_before": score_in.speeds.bounded,
-        "bounded_after": final.speeds.bounded,
-        "outer_iterations": len(solves),
-        "accepted_steps": accepted,
-        "trust_radius_history": history,
-        "inner_solves": solves,
-        "stop_reason": stop,
-        "converged": stop.converged,
-        "phases": phase_reports,
-        "model_builds": builds,
-        "active_pairs": len(active),
-        "pairs": len(final.speeds.pairs),
-        "collapse": collapse,
-        "seconds": {"geometry": t_geometry, "solver": t_solver, "total": seconds},
-        "unbounded": _unbounded_report(score_in, final, unserved),
-        "slide_representatives": slide_representatives,
-        "seed": _resolve_seed(seed),
-    }
+    report = RefineReport(
+        v_prime_before=score_in.speeds.v_prime,
+        v_prime_after=final.speeds.v_prime,
+        bounded_before=score_in.speeds.bounded,
+        bounded_after=final.speeds.bounded,
+        accepted_steps=accepted,
+        trust_radius_history=tuple(history),
+        inner_solves=tuple(solves),
+        stop_reason=stop,
+        phases=tuple(phase_reports),
+        model_builds=builds,
+        active_pairs=len(active),
+        pairs=len(final.speeds.pairs),
+        collapse=collapse,
+        geometry_seconds=t_geometry,
+        solver_seconds=t_solver,
+        seconds=seconds,
+        unbounded=_unbounded_report(score_in, final, unserved),
+        slide_representatives=slide_representatives,
+        seed=plan.seed,
+    )
     status = BUDGET_EXHAUSTED if stop == StopReason.TIME_LIMIT else "done"
     stage = Stage("refined", route, final.speeds.v_prime, seconds, status)
-    return plan.with_stage(stage, final.speeds, refinement=report)
+    # the document's section as a dict (RefineReport.to_dict), not the object: Plan.extras
+    # holds JSON-ready sections, and the plan document embeds that same dict
+    return plan.with_stage(stage, final.speeds, refinement=report.to_dict())
 
 
 def _collapse_short_edges(
@@ -1194,22 +1418,11 @@ def _solve(
     return status, success, n_iter, x[:-1], float(x[-1])
 
 
-def _unbounded_report(before: _Score, after: _Score, unserved: tuple[int, ...]) -> dict[str, Any]:
-    out: dict[str, Any] = {
-        "pairs_before": before.n_unbounded,
-        "pairs_after": after.n_unbounded,
-        "unserved_reflex_vertices": list(unserved),
-        "method": (
-            "unbounded pairs (D_ij = 0) are attacked first: the inner objective adds the mean "
-            "tree-path length of those pairs (shorter paths sweep smaller shadow unions), "
-            "finite pairs stay bounded by tau, and a step is accepted when it lowers "
-            "(number of unbounded pairs, largest finite v'_ij) lexicographically"
-        ),
-    }
+def _unbounded_report(before: _Score, after: _Score, unserved: tuple[int, ...]) -> UnboundedReport:
     if before.n_unbounded == 0 and not unserved:
-        out["note"] = "no unbounded pairs"
+        note = "no unbounded pairs"
     elif after.n_unbounded == 0 and not unserved:
-        out["note"] = "all unbounded pairs were made finite"
+        note = "all unbounded pairs were made finite"
     else:
         parts = []
         if after.n_unbounded:
@@ -1219,5 +1432,5 @@ def _unbounded_report(before: _Score, after: _Score, unserved: tuple[int, ...]) 
                 f"reflex vertices {list(unserved)} are unserved (the route never meets their "
                 "R(v)); moving vertices cannot fix that"
             )
-        out["note"] = "could not be made finite: " + "; ".join(parts)
-    return out
+        note = "could not be made finite: " + "; ".join(parts)
+    return UnboundedReport(before.n_unbounded, after.n_unbounded, tuple(unserved), note)

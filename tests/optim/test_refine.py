@@ -109,8 +109,8 @@ def test_refine_shared_polygons():
 
 def test_refine_deterministic():
     before = plan(environment("spiral"), seed=2)
-    a = refine(before, max_iterations=5, seed=1)
-    b = refine(before, max_iterations=5, seed=1)
+    a = refine(before, max_iterations=5)
+    b = refine(before, max_iterations=5)
     assert np.array_equal(a.route.vertices, b.route.vertices)
     assert a.v_prime == b.v_prime
     strip = ("seconds",)
