@@ -67,7 +67,7 @@ from scipy.optimize import linprog
 from optim.corridor import Corridor, CorridorBuilder
 from proute.geometry import Environment
 from proute.pipeline import BUDGET_EXHAUSTED, TABLE_SECONDS, Plan, Stage
-from proute.route import Route
+from proute.route import Route, edge_index
 from proute.speeds import SpeedReport, compute_speeds
 
 __all__ = [
@@ -922,7 +922,7 @@ def _pair_data(
     maximum; acceptance still uses the exact v' of every pair). Every unbounded pair
     enters the objective.
     """
-    edge_id = {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(route.edges.tolist())}
+    edge_id = edge_index(route.edges)
     reps = route.representatives
     finite: list[tuple[tuple[int, int], list[int], float]] = []
     unbounded: list[tuple[tuple[int, int], list[int]]] = []

@@ -92,7 +92,7 @@ def _terminal_size() -> tuple[int, int]:
 class _ProgressBar:
     """A tqdm bar of the plan's progress on standard error (only where it is a terminal).
 
-    Fed by :class:`service.planning.ProgressReport` (stage callbacks of the pipeline and
+    Fed by :class:`optim.pipeline.ProgressReport` (stage callbacks of the pipeline and
     the refiner's iterations); a thread refreshes it twice a second so the elapsed time
     runs on during a long stage.
     """
@@ -150,8 +150,10 @@ def _progress(stop: threading.Event, n: int) -> None:
 def _cmd_plan(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
 
+    from optim.pipeline import plan_document
+    from proute.document import encode_document
     from proute.errors import PlannerExhausted, ProuteError
-    from service.planning import encode_document, plan_document
+    from service.planning import pipeline_options
     from service.schemas import PlanRequest
 
     try:
@@ -184,7 +186,9 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         reporter.start()
     doc = None
     try:
-        doc = plan_document(request, progress=bar)
+        # the request schema validates the flags (its messages, its defaults); the plan
+        # itself is optim's composition, the same one the service's workers run
+        doc = plan_document(**pipeline_options(request), progress=bar)
     except PlannerExhausted as exc:
         print(f"proute plan: planner budget exhausted: {exc.message}", file=sys.stderr)
         return EXIT_BUDGET

@@ -1,13 +1,12 @@
-"""The composition run for one POST /plan (in a worker process) and by ``proute plan``.
+"""The service's side of planning: one POST /plan in a worker process (issue 16).
 
-request dict -> plan document dict (API.md, without ``plan_id``)::
+request dict -> :class:`~service.schemas.PlanRequest` -> :func:`pipeline_options` ->
+:func:`optim.pipeline.plan_document` (the composition, shared with ``proute plan``) ->
+encoded document bytes. Here are only the service's concerns: the request schema's
+budget rules, the worker entry point with its hard time limit (SIGALRM), cancellation
+(a signal and a cancel file) and the progress file the server reads.
 
-    validate -> proute.pipeline.plan -> optim.refine (when enabled and present)
-             -> guard start (Algorithm 3, when intruder_start is given) -> document
-
-Dependency direction: service -> optim -> proute. The refiner, tracking and the pursuit
-game are looked up at call time, so this module works before they land and picks them up
-once they do.
+Dependency direction: service -> optim -> proute.
 """
 
 from __future__ import annotations
@@ -21,49 +20,36 @@ import time
 import traceback
 from collections.abc import Callable, Mapping
 from types import FrameType, ModuleType
-from typing import Any, ClassVar
+from typing import Any
 
-from proute.document import encode_document, finish_document, finite
-from proute.errors import OutsidePolygon, PlannerExhausted, ProuteError
+from proute.document import encode_document, finite
+from proute.errors import PlannerExhausted, ProuteError
 from service.schemas import PlanRequest
 
 __all__ = [
     "CANCEL_SIGNAL",
-    "ProgressReport",
-    "encode_document",
-    "finite",
+    "pipeline_options",
     "plan_document",
     "run_plan_job",
+    "with_plan_id",
 ]
 
 #: Sent by the server to a planning worker whose job was cancelled (issue 16).
 CANCEL_SIGNAL = signal.SIGUSR1
 
-#: Share of the plan's ``time_limit_s`` that Algorithm 1 may use unless ``rrt.time_limit_s``
-#: overrides it (issue 15). Without a tree there is no route at all, so it gets the
-#: largest share; the pair tables always complete and the refiner takes what is left.
-RRT_SHARE = 0.5
-
 
 def _optional_module(name: str) -> ModuleType | None:
-    """Import an optional module; None when it has not landed yet (only that case)."""
+    """Import an optional module; None when it has not landed yet (only that case).
+
+    Kept only for ``service.routers.track`` (another module's "until it lands" branch);
+    the composition no longer uses it.
+    """
     try:
         return importlib.import_module(name)
     except ModuleNotFoundError as exc:
         if exc.name is not None and (name == exc.name or name.startswith(exc.name + ".")):
             return None
         raise  # the module exists but one of ITS imports is missing: a real bug
-
-
-def _refiner() -> Callable[..., Any] | None:
-    """``optim.refine`` (the function), or None while the refiner has not landed."""
-    optim = _optional_module("optim")
-    refine = getattr(optim, "refine", None) if optim is not None else None
-    if refine is None:
-        refine = getattr(_optional_module("optim.refine"), "refine", None)
-    if isinstance(refine, ModuleType):  # ``optim.refine`` is the module, not re-exported
-        refine = getattr(refine, "refine", None)
-    return refine if callable(refine) else None
 
 
 def with_plan_id(plan_id: str, encoded: bytes) -> bytes:
@@ -80,90 +66,35 @@ def with_plan_id(plan_id: str, encoded: bytes) -> bytes:
     return head + b"," + encoded[1:]
 
 
-def _guard_start(doc: dict[str, Any], start: list[float]) -> None:
-    """Fill ``guard_start`` (and ``guard_start_reason``) of ``doc`` by Algorithm 3."""
-    tracking = _optional_module("proute.tracking")
-    if tracking is None:
-        doc["guard_start"] = None
-        doc["guard_start_reason"] = "tracking_unavailable: proute.tracking has not landed yet"
-        return
-    ctx = tracking.TrackingContext.from_document(doc)
-    try:
-        step = tracking.start_tracking(ctx, start)
-    except ProuteError as exc:
-        if exc.code != "no_feasible_start":
-            raise
-        doc["guard_start"] = None
-        doc["guard_start_reason"] = exc.message
-        return
-    doc["guard_start"] = step.to_dict()["guard"]
+def pipeline_options(req: PlanRequest) -> dict[str, Any]:
+    """The keyword options of :func:`optim.pipeline.plan_document` for a request.
 
-
-class ProgressReport:
-    """Turns the pipeline's and the refiner's callbacks into a job's progress (issue 16).
-
-    Each report is ``{"stage", "progress", "stages_done"}``: the stage now running (the
-    names of the plan document's ``stages``, then ``"game"`` and ``"guard_start"``), the
-    share of the work done in [0, 1] (monotone; 1 only when the job is done, which the
-    job's owner records) and ``[{"name", "seconds", "v_prime"}]`` of the finished stages.
-
-    The share is a fixed weight per stage, because the stages' costs are not known in
-    advance: without refinement the RRT usually dominates (rrt 0.6, pruned 0.75,
-    simplified 0.9); with it the refiner's budget does (rrt 0.25, pruned 0.3, simplified
-    0.4, then 0.4 to 0.9 by the refiner's own share of its budget per outer iteration).
-
-    Parameters
-    ----------
-    sink
-        Receives every report (a file write in a worker, a progress bar in the CLI).
-    refine, game
-        Whether those stages will run.
+    The request's budget rules (issue 15) become options: ``time_limit_s`` is
+    :meth:`PlanRequest.time_budget_s`; ``rrt.time_limit_s`` is passed only when the
+    request sets it or has a legacy budget (else the pipeline gives the RRT its share);
+    ``refine_time_limit_s`` only when the request sets it (else the refiner gets what is
+    left).
     """
-
-    _WEIGHTS: ClassVar[dict[bool, dict[str, float]]] = {
-        False: {"rrt": 0.6, "pruned": 0.75, "simplified": 0.9, "refined": 0.9},
-        True: {"rrt": 0.25, "pruned": 0.3, "simplified": 0.4, "refined": 0.9},
+    rrt = req.rrt.model_dump()
+    if "time_limit_s" not in req.rrt.model_fields_set and not req.legacy_budget():
+        del rrt["time_limit_s"]
+    refine_set = "time_limit_s" in req.refine.model_fields_set
+    return {
+        "polygon": req.geometry(),
+        "seed": req.seed,
+        "intruder_speed": req.intruder_speed,
+        "intruder_start": req.intruder_start,
+        "robot_radius": req.robot_radius,
+        "rrt": rrt,
+        "time_limit_s": req.time_budget_s(),
+        "refine": req.refine.enabled,
+        "slide_representatives": req.refine.slide_representatives,
+        "refine_iterations": req.refine.max_iterations,
+        "refine_time_limit_s": req.refine.time_limit_s if refine_set else None,
+        "game": req.game.enabled,
+        "game_resolution": req.game.resolution,
+        "include": req.include,
     }
-    _NEXT: ClassVar[dict[str, str]] = {
-        "rrt": "simplified",
-        "pruned": "simplified",
-        "simplified": "refined",
-    }
-
-    def __init__(self, sink: Callable[[dict[str, Any]], None], *, refine: bool, game: bool) -> None:
-        self._sink = sink
-        self._weights = self._WEIGHTS[refine]
-        self._refine, self._game = refine, game
-        self.stage = "rrt"
-        self.progress = 0.0
-        self.stages_done: list[dict[str, Any]] = []
-
-    def _emit(self, stage: str, progress: float) -> None:
-        self.stage = stage
-        self.progress = max(self.progress, min(progress, 0.99))
-        self._sink(
-            {"stage": stage, "progress": self.progress, "stages_done": list(self.stages_done)}
-        )
-
-    def on_stage(self, stage: Any) -> None:
-        """Callback of :func:`proute.pipeline.plan` (a finished ``Stage``)."""
-        v = float(stage.v_prime)
-        self.stages_done.append(
-            {"name": stage.name, "seconds": float(stage.seconds), "v_prime": finite(v)}
-        )
-        following = self._NEXT.get(stage.name, "finish")
-        if following == "refined" and not self._refine:
-            following = "game" if self._game else "finish"
-        self._emit(following, self._weights.get(stage.name, self.progress))
-
-    def on_refine(self, share: float) -> None:
-        """Callback of ``optim.refine``: its share of the budget used after an iteration."""
-        lo, hi = self._weights["simplified"], self._weights["refined"]
-        self._emit("refined", lo + (hi - lo) * min(max(share, 0.0), 1.0))
-
-    def on_step(self, stage: str, progress: float) -> None:
-        """A later step of the service's composition (``game``, ``guard_start``)."""
-        self._emit(stage, progress)
 
 
 def plan_document(
@@ -171,91 +102,34 @@ def plan_document(
     *,
     progress: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
-    """Run one plan request end to end.
+    """Run one plan request end to end (:func:`optim.pipeline.plan_document`).
 
     Parameters
     ----------
     request
         A :class:`~service.schemas.PlanRequest` or its dict form.
     progress
-        Receives the reports of a :class:`ProgressReport` as the plan advances; an
-        exception it raises stops the plan (a cancelled job).
+        Receives the reports of a :class:`optim.pipeline.ProgressReport` as the plan
+        advances; an exception it raises stops the plan (a cancelled job).
 
     Returns
     -------
     dict
-        The plan document of API.md without ``plan_id`` (finite JSON values).
+        The plan document of docs/api.md without ``plan_id`` (finite JSON values).
 
     Raises
     ------
     ProuteError
         InvalidPolygon, InvalidOption, OutsidePolygon, PlannerExhausted (client input).
+    pydantic.ValidationError
+        A dict that is not a valid PlanRequest.
     """
-    from proute.geometry import Environment
+    # imported here: the server process imports this module but never plans (its workers
+    # do), and optim brings CasADi
+    from optim.pipeline import plan_document as run_pipeline
 
-    started = time.perf_counter()
     req = request if isinstance(request, PlanRequest) else PlanRequest.model_validate(request)
-    budget = req.time_budget_s()
-
-    def left() -> float:
-        return budget - (time.perf_counter() - started)
-
-    env = Environment(req.geometry())
-    if req.intruder_start is not None and not env.contains_point(req.intruder_start):
-        raise OutsidePolygon(
-            f"intruder_start {req.intruder_start} is not in the polygon",
-            field="intruder_start",
-            point=req.intruder_start,
-        )
-    from proute.pipeline import plan as run_pipeline
-
-    # optim.refine comes from the refiner engineer; until it lands the plan stops at
-    # the simplified stage (API.md: no "refined" stage then). Not faked here.
-    refine = _refiner() if req.refine.enabled else None
-    report = ProgressReport(
-        progress or (lambda _: None), refine=refine is not None, game=req.game.enabled
-    )
-    footprint = {"robot_radius": req.robot_radius} if req.robot_radius > 0 else {}
-    rrt = req.rrt.model_dump()
-    if "time_limit_s" not in req.rrt.model_fields_set and not req.legacy_budget():
-        rrt["time_limit_s"] = RRT_SHARE * budget
-    result = run_pipeline(
-        env,
-        seed=req.seed,
-        intruder_speed=req.intruder_speed,
-        rrt=rrt,
-        time_limit_s=max(left(), 1e-3),
-        progress=report.on_stage,
-        **footprint,
-    )
-    if refine is not None:
-        # the refiner gets what is left of the plan's budget (its own limit, when the
-        # request gives one, is an override capped by that); with nothing left it
-        # reports a budget_exhausted stage holding the simplified route
-        limit = max(left(), 0.0)
-        if "time_limit_s" in req.refine.model_fields_set:
-            limit = min(limit, req.refine.time_limit_s)
-        result = refine(
-            result,
-            slide_representatives=req.refine.slide_representatives,
-            max_iterations=req.refine.max_iterations,
-            time_limit_s=limit,
-            seed=req.seed if req.seed is not None else result.seed,
-            progress=report.on_refine,
-        )
-        report.on_stage(result.stages[-1])
-    if req.game.enabled:
-        # issue 8: the pursuit game's minimum speed of the final route, as speeds.game
-        from proute.game import attach_game
-
-        report.on_step("game", report.progress)
-        result = attach_game(result, resolution=req.game.resolution)
-    doc = finite(result.to_dict())
-    if req.intruder_start is not None:
-        report.on_step("guard_start", max(report.progress, 0.95))
-        _guard_start(doc, list(req.intruder_start))
-    # issue 17: summary and warnings added, stage trees only on request (proute.document)
-    return finish_document(doc, ring=req.ring(), include=req.include)
+    return run_pipeline(**pipeline_options(req), progress=progress)
 
 
 class _HardTimeout(BaseException):

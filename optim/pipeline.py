@@ -1,0 +1,251 @@
+"""The whole pipeline in one place: plan -> refine -> game -> guard start -> document.
+
+::
+
+    polygon -> proute.pipeline.plan (rrt, pruned, simplified; SPEC.md section 8)
+            -> optim.refine (stage refined, SPEC.md section 9)          when refine
+            -> proute.game.attach_game (speeds.game, issue 8)           when game
+            -> proute.document.plan_to_dict, then Algorithm 3's guard_start
+               for intruder_start (proute.tracking)                      when given
+            -> proute.document.finish_document (summary, warnings, trees)
+
+Issue 14: this composition lived in ``service.planning``, so the CLI reached the refined
+pipeline only through the service package. It lives here because ``optim`` is the
+lowest package that may import both the library and the refiner (the direction stays
+``service -> optim -> proute``). The service keeps only its own concerns (the request
+schema, job processes, signals, the progress file) and calls :func:`plan_document`
+through ``service.planning.plan_document``; ``proute plan`` calls it directly.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, ClassVar
+
+from optim.refine import refine as refine_route
+from proute.document import finish_document, finite
+from proute.errors import OutsidePolygon, ProuteError
+from proute.geometry import Environment
+from proute.pipeline import Stage, plan
+
+__all__ = ["DEFAULT_REFINE_TIME_LIMIT_S", "RRT_SHARE", "ProgressReport", "plan_document"]
+
+#: Share of the plan's ``time_limit_s`` that Algorithm 1 may use unless ``rrt`` gives its
+#: own ``time_limit_s`` (issue 15). Without a tree there is no route at all, so it gets the
+#: largest share; the pair tables always complete and the refiner takes what is left.
+RRT_SHARE = 0.5
+#: The refiner's limit of a plan without a budget (``time_limit_s=None``): refine()'s own
+#: default, since "what is left" of no budget is unbounded.
+DEFAULT_REFINE_TIME_LIMIT_S = 60.0
+
+
+class ProgressReport:
+    """Turns the pipeline's and the refiner's callbacks into a job's progress (issue 16).
+
+    Each report is ``{"stage", "progress", "stages_done"}``: the stage now running (the
+    names of the plan document's ``stages``, then ``"game"`` and ``"guard_start"``), the
+    share of the work done in [0, 1] (monotone; 1 only when the job is done, which the
+    job's owner records) and ``[{"name", "seconds", "v_prime"}]`` of the finished stages.
+
+    The share is a fixed weight per stage, because the stages' costs are not known in
+    advance: without refinement the RRT usually dominates (rrt 0.6, pruned 0.75,
+    simplified 0.9); with it the refiner's budget does (rrt 0.25, pruned 0.3, simplified
+    0.4, then 0.4 to 0.9 by the refiner's own share of its budget per outer iteration).
+
+    Parameters
+    ----------
+    sink
+        Receives every report (a file write in a worker, a progress bar in the CLI).
+    refine, game
+        Whether those stages will run.
+    """
+
+    _WEIGHTS: ClassVar[dict[bool, dict[str, float]]] = {
+        False: {"rrt": 0.6, "pruned": 0.75, "simplified": 0.9, "refined": 0.9},
+        True: {"rrt": 0.25, "pruned": 0.3, "simplified": 0.4, "refined": 0.9},
+    }
+    _NEXT: ClassVar[dict[str, str]] = {
+        "rrt": "simplified",
+        "pruned": "simplified",
+        "simplified": "refined",
+    }
+
+    def __init__(self, sink: Callable[[dict[str, Any]], None], *, refine: bool, game: bool) -> None:
+        self._sink = sink
+        self._weights = self._WEIGHTS[refine]
+        self._refine, self._game = refine, game
+        self.stage = "rrt"
+        self.progress = 0.0
+        self.stages_done: list[dict[str, Any]] = []
+
+    def _emit(self, stage: str, progress: float) -> None:
+        self.stage = stage
+        self.progress = max(self.progress, min(progress, 0.99))
+        self._sink(
+            {"stage": stage, "progress": self.progress, "stages_done": list(self.stages_done)}
+        )
+
+    def on_stage(self, stage: Stage) -> None:
+        """Callback of :func:`proute.pipeline.plan` (a finished ``Stage``)."""
+        v = float(stage.v_prime)
+        self.stages_done.append(
+            {"name": stage.name, "seconds": float(stage.seconds), "v_prime": finite(v)}
+        )
+        following = self._NEXT.get(stage.name, "finish")
+        if following == "refined" and not self._refine:
+            following = "game" if self._game else "finish"
+        self._emit(following, self._weights.get(stage.name, self.progress))
+
+    def on_refine(self, share: float) -> None:
+        """Callback of :func:`optim.refine.refine`: its share of the budget after an iteration."""
+        lo, hi = self._weights["simplified"], self._weights["refined"]
+        self._emit("refined", lo + (hi - lo) * min(max(share, 0.0), 1.0))
+
+    def on_step(self, stage: str, progress: float) -> None:
+        """A later step of the composition (``game``, ``guard_start``)."""
+        self._emit(stage, progress)
+
+
+def _outer_ring(polygon: Any) -> Any:
+    """The outer ring as given: a GeoJSON Polygon's first ring, a ring, an Environment's."""
+    if isinstance(polygon, Environment):
+        return polygon.vertices.tolist()
+    if isinstance(polygon, Mapping):
+        return polygon["coordinates"][0]
+    return polygon
+
+
+def _guard_start(doc: dict[str, Any], start: list[float]) -> None:
+    """Fill ``guard_start`` (or ``guard_start_reason``) of ``doc`` by Algorithm 3.
+
+    The context is rebuilt from the document, as /track rebuilds it, so the start is the
+    one a first /track call of the stored plan computes.
+    """
+    # tracking's kernels load on first use: only plans with an intruder_start pay for them
+    from proute.tracking import TrackingContext, start_tracking
+
+    ctx = TrackingContext.from_document(doc)
+    try:
+        step = start_tracking(ctx, start)
+    except ProuteError as exc:
+        if exc.code != "no_feasible_start":
+            raise
+        doc["guard_start"] = None
+        doc["guard_start_reason"] = exc.message
+        return
+    doc["guard_start"] = step.to_dict()["guard"]
+
+
+def plan_document(
+    polygon: Any,
+    *,
+    seed: int | None = None,
+    intruder_speed: float = 1.0,
+    intruder_start: Sequence[float] | None = None,
+    robot_radius: float = 0.0,
+    rrt: Mapping[str, Any] | None = None,
+    time_limit_s: float | None = None,
+    refine: bool = True,
+    slide_representatives: bool = True,
+    refine_iterations: int = 30,
+    refine_time_limit_s: float | None = None,
+    game: bool = False,
+    game_resolution: float | None = None,
+    include: Sequence[str] = (),
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> dict[str, Any]:
+    """Plan end to end and return the plan document (docs/api.md, without ``plan_id``).
+
+    Parameters
+    ----------
+    polygon
+        A ring of ``[x, y]`` points, a GeoJSON Polygon dict, or an :class:`Environment`.
+    seed, intruder_speed, robot_radius
+        As :func:`proute.pipeline.plan`.
+    intruder_start
+        x_I(0): when given, the document's ``guard_start`` is Algorithm 3's start (or
+        null with ``guard_start_reason``).
+    rrt
+        Algorithm 1's options (:class:`proute.rrt.RRTOptions` fields); without a
+        ``time_limit_s`` it gets :data:`RRT_SHARE` of the plan's budget.
+    time_limit_s
+        One budget for the whole plan (issue 15); None: each stage's own limit.
+    refine, slide_representatives, refine_iterations
+        Whether to run :func:`optim.refine.refine`, and its options.
+    refine_time_limit_s
+        The refiner's limit, capped by what is left of the budget; None: what is left.
+    game, game_resolution
+        Whether to solve the pursuit game on the final route (``speeds.game``), and h.
+    include
+        ``"trees"`` keeps every stage's tree in the document.
+    progress
+        Receives the reports of a :class:`ProgressReport` as the plan advances; an
+        exception it raises stops the plan (a cancelled job).
+
+    Returns
+    -------
+    dict
+        The plan document with finite JSON values.
+
+    Raises
+    ------
+    ProuteError
+        InvalidPolygon, InvalidOption, OutsidePolygon, PlannerExhausted (client input).
+    """
+    started = time.perf_counter()
+    budget = math.inf if time_limit_s is None else time_limit_s
+
+    def left() -> float:
+        return budget - (time.perf_counter() - started)
+
+    env = polygon if isinstance(polygon, Environment) else Environment(polygon)
+    if intruder_start is not None and not env.contains_point(intruder_start):
+        raise OutsidePolygon(
+            f"intruder_start {intruder_start} is not in the polygon",
+            field="intruder_start",
+            point=intruder_start,
+        )
+    report = ProgressReport(progress or (lambda _: None), refine=refine, game=game)
+    rrt_options = dict(rrt or {})
+    if time_limit_s is not None:
+        rrt_options.setdefault("time_limit_s", RRT_SHARE * time_limit_s)
+    result = plan(
+        env,
+        seed=seed,
+        intruder_speed=intruder_speed,
+        rrt=rrt_options,
+        time_limit_s=None if time_limit_s is None else max(left(), 1e-3),
+        progress=report.on_stage,
+        robot_radius=robot_radius,
+    )
+    if refine:
+        # the refiner gets what is left of the plan's budget (its own limit, when given, is
+        # an override capped by that); with nothing left it reports a budget_exhausted
+        # stage holding the simplified route
+        limit = max(left(), 0.0)
+        if refine_time_limit_s is not None:
+            limit = min(limit, refine_time_limit_s)
+        if math.isinf(limit):
+            limit = DEFAULT_REFINE_TIME_LIMIT_S
+        result = refine_route(
+            result,
+            slide_representatives=slide_representatives,
+            max_iterations=refine_iterations,
+            time_limit_s=limit,
+            progress=report.on_refine,
+        )
+        report.on_stage(result.stages[-1])
+    if game:
+        # issue 8: the pursuit game's minimum speed of the final route, as speeds.game
+        from proute.game import attach_game
+
+        report.on_step("game", report.progress)
+        result = attach_game(result, resolution=game_resolution)
+    doc = finite(result.to_dict())
+    if intruder_start is not None:
+        report.on_step("guard_start", max(report.progress, 0.95))
+        _guard_start(doc, list(intruder_start))
+    # issue 17: summary and warnings added, stage trees only on request
+    return finish_document(doc, ring=_outer_ring(polygon), include=include)
