@@ -504,8 +504,8 @@ def _base_roles(
     for rep in route.representatives:
         if rep.vertex in fixed:
             continue
-        cid = slide_cut.get(rep.vertex)
-        if cid is not None and cuts[cid].vertex == rep.reflex_vertex:
+        sliding = slide_cut.get(rep.vertex)
+        if sliding is not None and cuts[sliding].vertex == rep.reflex_vertex:
             continue  # every point of a cut of v lies in R(v) (SPEC.md section 2)
         star.append((rep.vertex, rep.reflex_vertex))
     return slide_cut, fixed, star
@@ -803,16 +803,16 @@ def _room(
     by_ids: dict[tuple[int, ...], list[int]] = {}
     for r, (ids, _, _) in enumerate(affine):
         by_ids.setdefault(tuple(ids), []).append(r)
-    out = {}
+    out: dict[tuple[int, ...], tuple[list[int], float]] = {}
     centre = 0.5 * (lo + hi)
-    for ids, rows in by_ids.items():
-        cols = list(ids)
+    for key, rows in by_ids.items():
+        cols = list(key)
         # fast path (most vertices): the box centre already has slack >= cap on every
         # row, so the LP's optimum is the cap (measured: 144 HiGHS calls were 2.6 s of
         # one office-floor refinement)
         slack = min(-(float(affine[r][1] @ centre[cols]) + affine[r][2]) for r in rows)
         if slack >= cap:
-            out[ids] = (rows, cap)
+            out[key] = (rows, cap)
             continue
         a_ub = np.array([np.append(affine[r][1], 1.0) for r in rows])
         b_ub = np.array([-affine[r][2] for r in rows])
@@ -820,7 +820,7 @@ def _room(
         cost = np.zeros(len(cols) + 1)
         cost[-1] = -1.0
         res = linprog(cost, A_ub=a_ub, b_ub=b_ub, bounds=bounds, method="highs")
-        out[ids] = (rows, max(0.0, float(-res.fun)) if res.status == 0 else 0.0)
+        out[key] = (rows, max(0.0, float(-res.fun)) if res.status == 0 else 0.0)
     return out
 
 
@@ -1207,6 +1207,7 @@ def refine(
                 solves[-1] = replace(solves[-1], reason="ipopt failed")
                 delta *= 0.5
                 continue
+            assert z_new is not None  # an inexact iterate is finite (_solve)
             t0 = time.perf_counter()
             new_vertices = _positions_from_z(inner.layout, z_new, route, frame, env, slide_cut)
             candidate = route.with_vertices(new_vertices)

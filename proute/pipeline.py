@@ -17,7 +17,7 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import shapely
@@ -162,7 +162,8 @@ def _resolve_seed(seed: int | np.random.Generator | None) -> tuple[np.random.Gen
     if isinstance(seed, np.random.Generator):
         return seed, None
     if seed is None:
-        seed = int(np.random.SeedSequence().entropy % (2**31))  # recorded in the plan
+        entropy = cast(int, np.random.SeedSequence().entropy)  # an int when drawn
+        seed = int(entropy % (2**31))  # recorded in the plan
     if not (0 <= int(seed) < 2**63):
         raise InvalidOption(f"seed must be a non-negative integer, got {seed}", field="seed")
     return np.random.default_rng(int(seed)), int(seed)
@@ -395,8 +396,9 @@ def _no_rise(
     """An ``accept`` veto for :func:`simplify`: the pass must not raise v'."""
 
     def accept(before: Route, after: Route) -> bool:
-        kw = {"intruder_speed": intruder_speed, "unserved": unserved}
-        return compute_speeds(env, after, **kw).v_prime <= compute_speeds(env, before, **kw).v_prime
+        after_v = compute_speeds(env, after, intruder_speed=intruder_speed, unserved=unserved)
+        before_v = compute_speeds(env, before, intruder_speed=intruder_speed, unserved=unserved)
+        return after_v.v_prime <= before_v.v_prime
 
     return accept
 
