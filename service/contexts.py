@@ -169,8 +169,8 @@ class ContextCache:
         ------
         PlanNotFound
             No such plan.
-        ImportError
-            ``with_context`` while ``proute.tracking`` has not landed.
+        InvalidState
+            ``with_context`` and a malformed stored document.
         """
         entry = self._entries.get(plan_id)
         if entry is not None and (entry.context is not None or not with_context):
