@@ -34,7 +34,7 @@ from proute.geometry.shadows import ShadowUnion, ray_pocket, shadow_extremes_alo
 # the prepared Vis(v) shapes the shadows use (cached on the environment's visibility
 # index), shared so that the bounds and the exact shadows test against the same polygons
 from proute.geometry.visibility import vertex_visibility_shapes
-from proute.route import Route
+from proute.route import Route, edge_index
 
 __all__ = [
     "EdgeShadows",
@@ -177,7 +177,7 @@ class EdgeShadows:
         self.env = env
         self.route = route
         self.cache: dict[tuple[int, int], ShadowUnion] = {}
-        self.edge_id = {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(route.edges.tolist())}
+        self.edge_id = edge_index(route.edges)
 
     def get(self, k: int, edge: int) -> ShadowUnion:
         key = (k, edge)
