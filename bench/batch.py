@@ -75,7 +75,7 @@ def main() -> int:
         parse_seeds,
         run_batch,
     )
-    from service.planning import encode_document
+    from proute.document import encode_document
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="8 polygons <= 60 vertices")

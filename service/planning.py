@@ -11,7 +11,6 @@ Dependency direction: service -> optim -> proute.
 
 from __future__ import annotations
 
-import importlib
 import json
 import os
 import signal
@@ -19,7 +18,7 @@ import threading
 import time
 import traceback
 from collections.abc import Callable, Mapping
-from types import FrameType, ModuleType
+from types import FrameType
 from typing import Any
 
 from proute.document import encode_document, finite
@@ -36,20 +35,6 @@ __all__ = [
 
 #: Sent by the server to a planning worker whose job was cancelled (issue 16).
 CANCEL_SIGNAL = signal.SIGUSR1
-
-
-def _optional_module(name: str) -> ModuleType | None:
-    """Import an optional module; None when it has not landed yet (only that case).
-
-    Kept only for ``service.routers.track`` (another module's "until it lands" branch);
-    the composition no longer uses it.
-    """
-    try:
-        return importlib.import_module(name)
-    except ModuleNotFoundError as exc:
-        if exc.name is not None and (name == exc.name or name.startswith(exc.name + ".")):
-            return None
-        raise  # the module exists but one of ITS imports is missing: a real bug
 
 
 def with_plan_id(plan_id: str, encoded: bytes) -> bytes:

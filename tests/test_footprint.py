@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 import shapely
 
+from proute.document import encode_document
 from proute.errors import InvalidOption
 from proute.geometry import Environment
 from proute.pipeline import plan
-from service.planning import encode_document, plan_document
+from service.planning import plan_document
 
 L_ROOM = [[0, 0], [10, 0], [10, 4], [4, 4], [4, 10], [0, 10]]
 COMB = [

@@ -58,7 +58,7 @@ def _timed(doc: dict[str, Any]) -> bool:
     if any(s.get("status") == "budget_exhausted" for s in stages):
         return True
     refinement = doc.get("refinement") or {}
-    return refinement.get("stop_reason") == "time_limit"
+    return refinement.get("stop_reason") == "time limit"  # optim.refine.StopReason.TIME_LIMIT
 
 
 def _one(job: tuple[str, int, int, int]) -> dict[str, Any]:

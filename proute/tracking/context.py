@@ -29,9 +29,10 @@ import shapely
 from numpy.typing import NDArray
 from shapely import lib
 
+from proute.document import read_plan
 from proute.errors import InvalidOption, InvalidState
 from proute.geometry import Environment, Pocket
-from proute.route import Representative, Route
+from proute.route import Route, edge_index
 from proute.tracking.distances import (
     _Layout,
     batched_distances,
@@ -192,7 +193,8 @@ class TrackingContext:
         InvalidState
             If the document lacks a field or has a malformed one.
         """
-        return cls.build(*_route_of_document(doc))
+        plan = read_plan(doc)  # the project's one reader of plan documents
+        return cls.build(plan.env, plan.route, plan.v_prime, plan.intruder_speed)
 
     @classmethod
     def build(
@@ -205,7 +207,7 @@ class TrackingContext:
             raise InvalidOption(f"v_prime must be >= 0 or inf, got {v_prime}")
         n_vertices, n_edges = route.n_vertices, len(route.edges)
         pairs, pockets = _pair_paths(env, route)
-        edge_of = {(min(a, b), max(a, b)): e for e, (a, b) in enumerate(route.edges.tolist())}
+        edge_of = edge_index(route.edges)
         edge_lists: list[list[int]] = [[] for _ in range(n_edges)]
         vertex_lists: list[list[int]] = [[] for _ in range(n_vertices)]
         path_index: list[dict[int, int]] = []
@@ -485,44 +487,3 @@ def plan_fingerprint(env: Environment, route: Route, v_prime: float, intruder_sp
     }
     text = json.dumps(payload, separators=(",", ":"), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def _route_of_document(doc: Mapping[str, Any]) -> tuple[Environment, Route, float, float]:
-    """``(env, route, v', v_I)`` of a stored plan document (:meth:`~TrackingContext.from_document`).
-
-    The one place that parses a plan document here (API.md, POST /plan), so that reading
-    documents can move to one reader of the whole project with one change.
-
-    Raises
-    ------
-    InvalidState
-        If the document lacks a field or has a malformed one.
-    """
-    try:
-        env = Environment(doc["polygon"])
-        route_doc = doc["route"]
-        coverage = {
-            int(c["id"]): int(c["vertex"])
-            for c in doc.get("essential_cuts", [])
-            if c.get("vertex") is not None
-        }
-        reps = tuple(
-            Representative(
-                int(r["reflex_vertex"]),
-                int(r["vertex"]),
-                None if r.get("cut") is None else int(r["cut"]),
-            )
-            for r in route_doc["representatives"]
-        )
-        route = Route(
-            np.asarray(route_doc["vertices"], dtype=float).reshape(-1, 2),
-            np.asarray(route_doc["edges"], dtype=np.int64).reshape(-1, 2),
-            coverage,
-            reps,
-        )
-        v_doc = doc["speeds"]["v_prime"]
-        v_prime = math.inf if v_doc is None else float(v_doc)
-        intruder_speed = float(doc.get("intruder_speed", 1.0))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InvalidState(f"malformed plan document: {exc!r}") from exc
-    return env, route, v_prime, intruder_speed

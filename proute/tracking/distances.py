@@ -18,8 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from proute.geometry import Pocket
-from proute.geometry.batch import segments_in_polygon
 from proute.geometry.geodesic import GeodesicIndex
+from proute.geometry.sight import segments_in_grown
 from proute.tracking.kernels import _pocket_distances_kernel
 
 __all__ = ["batched_distances", "distance_layout", "layout_distances", "reference_distances"]
@@ -127,7 +127,7 @@ def batched_distances(
     and each distinct segment once: a chord end shared by several chords, a
     chord end that is a reflex vertex (about half are), and a foot that is exactly a
     chord end (clipped) reuse one row. The booleans are those of
-    :func:`~proute.geometry.batch.segments_in_polygon` on the same segments (a
+    :func:`~proute.geometry.sight.segments_in_grown` on the same segments (a
     deduplicated row *is* the same segment [x, point]) and the arithmetic is
     unchanged (per pocket the same elementwise operations on the same values), so the
     distances are the same floats (tests/test_tracking_distances.py compares with
@@ -192,7 +192,7 @@ def reference_distances(
     feet = _project_many(x, chords)
     targets = np.concatenate([feet, chords[:, 0], chords[:, 1]])
     lengths = np.hypot(*(targets - x).T)
-    visible = segments_in_polygon(geodesic.grown, x, targets)
+    visible = segments_in_grown(geodesic.grown, x, targets)
     legs = np.where(visible, lengths, np.inf).reshape(3, -1).min(axis=0)
     positions, leg_lengths = geodesic.point_legs(x)
     if positions.size:

@@ -21,8 +21,8 @@ import math
 
 import numpy as np
 
-from proute.geometry.fan import _locate, _segment
 from proute.geometry.fan import warm_up as fan_warm_up
+from proute.geometry.sight import grown_locate, grown_segment
 from proute.jit import njit
 
 __all__ = ["warm_up"]
@@ -30,10 +30,10 @@ __all__ = ["warm_up"]
 
 @njit
 def _sight_row(px, py, fixed, row, cx, cy, dx, dy, side, memo):  # type: ignore[no-untyped-def]
-    """:func:`proute.geometry.fan._segment` to ``fixed[row]``, memoised in ``memo``."""
+    """:func:`proute.geometry.sight.grown_segment` to ``fixed[row]``, memoised in ``memo``."""
     code = memo[row]
     if code == 2:
-        code = _segment(px, py, fixed[row, 0], fixed[row, 1], cx, cy, dx, dy, side)
+        code = grown_segment(px, py, fixed[row, 0], fixed[row, 1], cx, cy, dx, dy, side)
         memo[row] = code
     return code
 
@@ -78,7 +78,7 @@ def _pocket_distances_kernel(  # type: ignore[no-untyped-def]
     k = p.shape[0]
     legs = np.zeros(k)
     side = np.empty(cx.shape[0], np.int8)
-    if _locate(x0, x1, cx, cy, dx, dy, side) != 1:
+    if grown_locate(x0, x1, cx, cy, dx, dy, side) != 1:
         return False, legs
     memo = np.full(fixed.shape[0], 2, np.int8)
     for m in range(k):
@@ -98,7 +98,7 @@ def _pocket_distances_kernel(  # type: ignore[no-untyped-def]
         elif f0 == q[m, 0] and f1 == q[m, 1]:
             sf = sq
         else:
-            sf = _segment(x0, x1, f0, f1, cx, cy, dx, dy, side)
+            sf = grown_segment(x0, x1, f0, f1, cx, cy, dx, dy, side)
         if sf < 0 or sp < 0 or sq < 0:
             return False, legs
         best = math.inf
@@ -130,7 +130,7 @@ def _pocket_distances_kernel(  # type: ignore[no-untyped-def]
         if slot >= 0:
             code = _sight_row(x0, x1, fixed, slot, cx, cy, dx, dy, side, memo)
         else:
-            code = _segment(x0, x1, rx[u], ry[u], cx, cy, dx, dy, side)
+            code = grown_segment(x0, x1, rx[u], ry[u], cx, cy, dx, dy, side)
         if code < 0:
             return False, legs
         if code == 0:

@@ -17,9 +17,9 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-import shapely
 from numpy.typing import NDArray
 
+from proute.geometry.visibility import grown_visibility_polygon
 from proute.tracking.context import TrackingContext
 from proute.tracking.kernels import _margin_kernel, _urgent_kernel
 from proute.tracking.pairs import _visible_pieces
@@ -318,7 +318,7 @@ def _nearest_seeing(
     Algorithm 3), each piece's end nearest to the guard (the tree distance is linear
     along an edge away from the guard's own edge).
     """
-    vis = shapely.Polygon(ctx.env.visibility_polygon(x)).buffer(10 * ctx.env.eps)
+    vis = grown_visibility_polygon(ctx.env, x)
     best: tuple[float, int, float] | None = None
     for e, (a, b) in enumerate(ctx.edge_ends):
         pa, pb = ctx.route.vertices[a], ctx.route.vertices[b]

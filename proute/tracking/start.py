@@ -44,6 +44,7 @@ import shapely
 from numpy.typing import NDArray
 
 from proute.errors import NoFeasibleStart
+from proute.geometry.visibility import grown_visibility_polygon
 from proute.tracking.context import TrackingContext
 from proute.tracking.pairs import _edge_parameters, _visible_pieces
 from proute.tracking.paths import _candidate_pairs
@@ -177,7 +178,7 @@ def _feasible_start(
         return (*_still_start(ctx, x0), "strict")
     ends = _end_radii(ctx, x0)
     radii = _merge_radii(ends, range(len(ctx.pairs)))
-    vis = shapely.Polygon(env.visibility_polygon(x0)).buffer(10 * env.eps)
+    vis = grown_visibility_polygon(env, x0)
     failure: NoFeasibleStart | None = None
     try:
         _check_balls_meet(ctx, radii)

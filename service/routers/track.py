@@ -54,11 +54,11 @@ from pydantic_core import to_json
 from starlette.requests import ClientDisconnect
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from proute.document import finite
 from proute.errors import InvalidOption, InvalidState, NoFeasibleStart, OutsidePolygon
 from service.contexts import ContextCache, game_policy
 from service.deps import get_cache, get_signer
 from service.logs import REQUEST_ID_KEY, log_access, request_id, reset_request_id, set_request_id
-from service.planning import finite
 from service.schemas import ErrorResponse, TrackRequest, TrackResponse
 from service.state import StateSigner
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import pytest
 from svc_helpers import L_SHAPE, REPO, SQUARE
 
+from proute.document import encode_document
 from service import batch
 from service.batch import (
     BatchError,
@@ -32,7 +33,6 @@ from service.batch import (
     request_key,
 )
 from service.cli import load_polygon, main
-from service.planning import encode_document
 from service.schemas import PlanRequest
 
 HAS_RAY = importlib.util.find_spec("ray") is not None

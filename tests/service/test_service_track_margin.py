@@ -13,8 +13,8 @@ from pathlib import Path
 
 import httpx
 
+from proute.document import encode_document
 from service.app import create_app
-from service.planning import encode_document
 from service.settings import Settings
 
 REPRO = Path(__file__).parents[1] / "data" / "tracking_chatter.json"

@@ -150,7 +150,8 @@ def test_in_process_app() -> None:
 
 
 def test_with_plan_id_gives_the_bytes_of_encoding_with_the_id() -> None:
-    from service.planning import encode_document, with_plan_id
+    from proute.document import encode_document
+    from service.planning import with_plan_id
 
     for doc in ({}, {"a": 1}, {"route": {"vertices": [[0.5, 1e-300]]}, "b": None, "c": "é"}):
         assert with_plan_id("p_0f", encode_document(doc)) == encode_document(
