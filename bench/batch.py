@@ -67,6 +67,7 @@ def _ray_round_trips(body: dict[str, Any], size: int, count: int) -> float:
 
 def main() -> int:
     """Run the benchmark and print its tables."""
+    from proute.document import encode_document
     from service.batch import (
         RayEngine,
         build_requests,
@@ -75,7 +76,6 @@ def main() -> int:
         parse_seeds,
         run_batch,
     )
-    from proute.document import encode_document
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="8 polygons <= 60 vertices")

@@ -30,7 +30,7 @@ from service.middleware import BodyLimitMiddleware
 from service.routers import jobs, plans, track, viewer
 from service.settings import Settings, get_settings
 from service.state import StateSigner
-from service.store import open_store
+from service.stores import open_store
 from service.workers import PlanningPool
 
 __all__ = ["ProuteApp", "app", "create_app"]

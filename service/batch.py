@@ -323,7 +323,7 @@ def _invalid(message: str, code: str = "invalid_input") -> dict[str, Any]:
 
 def _read_input(path: Path) -> tuple[Any, dict[str, Any] | None]:
     """The polygon of one input file (the formats of ``proute plan``), or an error dict."""
-    from service.cli import InputError, load_polygon
+    from service.cli_input import InputError, load_polygon
 
     try:
         if path.stat().st_size > MAX_INPUT_BYTES:
@@ -1090,9 +1090,3 @@ def add_batch_command(subparsers: Any) -> None:
         "-v", "--verbose", action="store_true", help="one line per finished request (logs)"
     )
     p.set_defaults(func=_cmd_batch)
-
-
-if __name__ == "__main__":
-    from service.cli import main
-
-    sys.exit(main(["batch", *sys.argv[1:]]))

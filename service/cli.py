@@ -24,9 +24,10 @@ from pathlib import Path
 from typing import Any
 
 from service.batch import add_batch_command
+from service.cli_input import InputError, load_polygon, read_input
 from service.cli_simulate import add_simulate_command
 
-__all__ = ["COMMANDS", "EXIT_BUDGET", "EXIT_INVALID", "EXIT_OK", "load_polygon", "main"]
+__all__ = ["COMMANDS", "EXIT_BUDGET", "EXIT_INVALID", "EXIT_OK", "main"]
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
@@ -35,47 +36,6 @@ EXIT_BUDGET = 3
 
 #: Seconds before ``proute plan`` prints a progress line on standard error.
 PROGRESS_AFTER_S = 1.0
-
-
-class InputError(Exception):
-    """The command line's input file is unusable (exit status 2)."""
-
-
-def load_polygon(data: Any) -> Any:
-    """The polygon of a POLYGON.json document, in a form POST /plan accepts.
-
-    Accepts a list of ``[x, y]`` points, a GeoJSON Polygon, a GeoJSON Feature whose
-    geometry is a Polygon, a FeatureCollection of one such Feature, or the shared polygons
-    format ``{"vertices": [...], "holes": [...]}`` (holes become GeoJSON holes, which the
-    planner refuses clearly).
-
-    Raises
-    ------
-    InputError
-        For anything else.
-    """
-    if isinstance(data, list):
-        return data
-    if not isinstance(data, dict):
-        raise InputError("POLYGON.json must hold a list of points or a JSON object")
-    if data.get("type") == "Feature":
-        geometry = data.get("geometry")
-        if not isinstance(geometry, dict) or geometry.get("type") != "Polygon":
-            raise InputError("the GeoJSON Feature's geometry must be a Polygon")
-        return geometry
-    if data.get("type") == "FeatureCollection":
-        return data  # POST /plan's schema takes a collection of exactly one Feature
-    if data.get("type") == "Polygon":
-        return {"type": "Polygon", "coordinates": data.get("coordinates")}
-    if "vertices" in data:
-        holes = data.get("holes") or []
-        if holes:
-            return {"type": "Polygon", "coordinates": [data["vertices"], *holes]}
-        return data["vertices"]
-    raise InputError(
-        "POLYGON.json must be a list of points, a GeoJSON Polygon or Feature, "
-        'or an object with "vertices"'
-    )
 
 
 def _terminal_size() -> tuple[int, int]:
@@ -129,13 +89,6 @@ class _ProgressBar:
             self.bar.n = 100
             self.bar.set_postfix_str("done")
         self.bar.close()
-
-
-def read_input(path: str) -> str:
-    """The text of ``path``, or of standard input for ``-`` (both sub-commands take it)."""
-    if path == "-":
-        return sys.stdin.read()
-    return Path(path).read_text()
 
 
 def _progress(stop: threading.Event, n: int) -> None:

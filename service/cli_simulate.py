@@ -30,7 +30,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from proute.render import trajectories_svg
     from proute.simulate import simulate
     from proute.tracking import TrackingContext
-    from service.cli import read_input
+    from service.cli_input import read_input
 
     try:
         doc = json.loads(read_input(args.plan))

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import abc
 import json
-import os
 import sqlite3
 import threading
 import time
@@ -51,7 +50,6 @@ __all__ = [
     "SQLStore",
     "SQLiteStore",
     "StoreUnavailable",
-    "open_store",
 ]
 
 #: Statuses after which a job never changes again.
@@ -535,28 +533,3 @@ class MemoryStore(SQLiteStore):
 
     def __init__(self) -> None:
         super().__init__(":memory:")
-
-
-def open_store(url: str) -> PlanStore:
-    """The store named by ``PROUTE_STORE_URL``.
-
-    ``sqlite:///rel.db`` is relative to the working directory, ``sqlite:////abs.db``
-    absolute; ``sqlite://`` is an in-memory SQLite database and ``memory://`` a
-    :class:`MemoryStore`; ``postgresql://user@host:port/db`` (or ``postgres://``) a
-    :class:`service.store_pg.PostgresStore`.
-    """
-    if url == "memory://":
-        return MemoryStore()
-    if url in ("sqlite://", "sqlite:///:memory:"):
-        return SQLiteStore(":memory:")
-    if url.startswith("sqlite:///"):
-        path = url[len("sqlite:///") :]
-        directory = os.path.dirname(path)
-        if directory and not os.path.isdir(directory):
-            raise ValueError(f"PROUTE_STORE_URL: directory {directory!r} does not exist")
-        return SQLiteStore(path)
-    if url.startswith(("postgresql://", "postgres://")):
-        from service.store_pg import PostgresStore
-
-        return PostgresStore(url)
-    raise ValueError(f"unsupported PROUTE_STORE_URL {url!r}")

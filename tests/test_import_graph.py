@@ -48,12 +48,7 @@ PACKAGES = ("proute", "optim", "service")
 
 #: Strongly connected components of the runtime graph that exist outside proute.geometry
 #: and are left to their owners (issue 14): the lead empties this set.
-KNOWN_CYCLES: set[frozenset[str]] = {
-    # the Postgres store imports the base store, which picks it lazily in open_store
-    frozenset({"service.store", "service.store_pg"}),
-    # the batch runner calls the CLI's helpers lazily; the CLI imports the runner
-    frozenset({"service.batch", "service.cli", "service.cli_simulate"}),
-}
+KNOWN_CYCLES: set[frozenset[str]] = set()  # emptied: service.stores, service.cli_input
 
 
 @dataclass(frozen=True)

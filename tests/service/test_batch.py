@@ -32,7 +32,8 @@ from service.batch import (
     parse_sets,
     request_key,
 )
-from service.cli import load_polygon, main
+from service.cli import main
+from service.cli_input import load_polygon
 from service.schemas import PlanRequest
 
 HAS_RAY = importlib.util.find_spec("ray") is not None

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 
 from service.contexts import ContextCache, approx_bytes
-from service.store import open_store
+from service.stores import open_store
 
 
 def test_approx_bytes_counts_arrays_and_shared_objects_once() -> None:

@@ -26,7 +26,8 @@ import httpx
 import pytest
 from svc_helpers import L_SHAPE, LiveServer, TcpProxy, comb, free_port, wait_until
 
-from service.store import ClaimedJob, open_store
+from service.store import ClaimedJob
+from service.stores import open_store
 
 ASYNC = {"Prefer": "respond-async"}
 QUICK: dict[str, Any] = {"polygon": L_SHAPE, "seed": 1, "refine": {"enabled": False}}

@@ -16,7 +16,8 @@ from service.app import create_app
 from service.errors import QueueFull, WorkerFailed
 from service.settings import Settings
 from service.state import StateSigner
-from service.store import MemoryStore, SQLiteStore, open_store
+from service.store import MemoryStore, SQLiteStore
+from service.stores import open_store
 from service.workers import PlanningPool
 
 
