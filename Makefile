@@ -36,6 +36,7 @@ run: $(RUN_STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/python -m mypy
 
 # Debian's chromium for the viewer's browser test (tests/e2e skips, saying why, without it).
 browser:

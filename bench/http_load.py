@@ -16,7 +16,7 @@ p99 stayed 35-39 ms), and each client's previous point was computed ``CLIENTS`` 
 earlier, as with real clients.
 
 A quiet run of this script (load 0.6-0.9, 10 s per row, after the compiled kernels of
-proute/geometry/fan.py and proute/tracking.py): 40-vertex plan at 32 connections
+proute/geometry/fan.py and proute/tracking/): 40-vertex plan at 32 connections
 3806 req/s, p50 7.9 ms, p99 16.3 ms (pinned 3748, 16.0 ms), 263 us of server CPU per
 request; 200-vertex plan 2399 req/s, p99 24.2 ms; /plan 7.55 plans/s.
 

@@ -87,7 +87,7 @@ def _release_forkserver() -> None:
 
     server = getattr(forkserver, "_forkserver", None)
     fd = getattr(server, "_forkserver_alive_fd", None)
-    if isinstance(fd, int):
+    if server is not None and isinstance(fd, int):
         try:
             os.close(fd)
         except OSError:
