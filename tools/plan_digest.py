@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import re
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -46,6 +47,22 @@ def _strip(value: Any) -> Any:
     if isinstance(value, list):
         return [_strip(v) for v in value]
     return value
+
+
+#: wall-clock seconds quoted in an error message ("this run used 15.8 s of its ...")
+_SECONDS = re.compile(r"\d+(\.\d+)? s of its")
+
+
+def _error(exc: BaseException) -> str:
+    """An exception as a result: its class and message, wall-clock seconds blanked."""
+    return _SECONDS.sub("_ s of its", f"{type(exc).__name__}: {exc}")
+
+
+def _blank_seconds(entry: dict[str, Any]) -> dict[str, Any]:
+    """``entry`` with the seconds in its error messages blanked."""
+    return {
+        k: _SECONDS.sub("_ s of its", v) if k.endswith("error") else v for k, v in entry.items()
+    }
 
 
 def _sha(data: bytes) -> str:
@@ -78,7 +95,7 @@ def _one(job: tuple[str, int, int, int]) -> dict[str, Any]:
     try:
         doc = plan_document(body)
     except Exception as exc:  # an error is a result too: it must stay the same
-        entry["error"] = f"{type(exc).__name__}: {exc}"
+        entry["error"] = _error(exc)
         return entry
     canonical = json.dumps(_strip(doc), sort_keys=True, separators=(",", ":")).encode()
     entry["plan"] = _sha(canonical)
@@ -88,7 +105,7 @@ def _one(job: tuple[str, int, int, int]) -> dict[str, Any]:
         try:
             run = simulate(doc, "margin_race", steps=steps, seed=seed)
         except Exception as exc:
-            entry["track_error"] = f"{type(exc).__name__}: {exc}"
+            entry["track_error"] = _error(exc)
         else:
             paths = np.concatenate([run.guard_path, run.intruder_path]).round(9)
             entry["track"] = _sha(paths.tobytes())
@@ -124,6 +141,9 @@ def compare(before: list[dict[str, Any]], after: list[dict[str, Any]]) -> int:
     for e in after:
         key = (e["polygon"], e["seed"])
         o = old.get(key)
+        if o is not None:  # files written before errors were normalised
+            o = _blank_seconds(o)
+        e = _blank_seconds(e)
         same = o is not None and all(
             o.get(k) == e.get(k) for k in ("plan", "track", "error", "track_error")
         )
