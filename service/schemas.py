@@ -198,7 +198,13 @@ class RefineOptions(_Strict):
 
 
 class GameOptions(_Strict):
-    """The discretised pursuit game (``speeds.game`` of the plan document)."""
+    """The discretised pursuit game (``speeds.game`` of the plan document).
+
+    Every field but ``enabled`` is a keyword of :func:`proute.game.attach_game` under the
+    same name (``attach_game(result, **game.model_dump(exclude={"enabled"}))``); null
+    means the library's default, the graded grid of issue 19 (``proute/game/grid.py``,
+    Defaults), and ``speeds.game.grid`` reports the grid used.
+    """
 
     enabled: Annotated[bool, Field(strict=True)] = Field(
         default=False, description="also solve the pursuit game on the final route"
@@ -210,6 +216,19 @@ class GameOptions(_Strict):
             f"diam(P)/40. The grid over P's bounding box may have at most {MAX_GAME_CELLS} "
             "squares, and h is at most its larger side (422 naming game.resolution beyond)",
         )
+    )
+    # Bounded by 3: with the grid's max_split of 3 (cells down to h / 8) neither a fourth
+    # grading level nor a fourth refinement round can split a cell any further.
+    grade_reflex: Annotated[int | None, Field(strict=True, ge=0, le=3)] = Field(
+        default=None,
+        description="times the squares within one side of a reflex vertex are split into "
+        "quarters; null: 2. 0 with refine 0 keeps every square at side h (then most "
+        "polygons get no finite certified speed)",
+    )
+    refine: Annotated[int | None, Field(strict=True, ge=0, le=3)] = Field(
+        default=None,
+        description="rounds of adaptive refinement where no guard sample sees a cell's "
+        "two-step neighbourhood whole; null: 2",
     )
 
 

@@ -17,6 +17,11 @@ from proute.route import Route
 from tests import strategies
 from tests.scenes import SCENE_NAMES, environment
 
+#: The uniform grid of issue 8 (one step level, no grading, no refinement): the tests of
+#: its hand-derived value and of the order of its three speeds pin it, as the default
+#: grid is graded since issue 19 (proute/game/grid.py, Defaults).
+UNIFORM = {"reach_levels": (1.0,), "grade_reflex": 0, "refine": 0}
+
 
 def _route(vertices: list[list[float]], edges: list[list[int]] | None = None) -> Route:
     return Route(np.array(vertices, dtype=float), np.array(edges or [], dtype=np.int64))
@@ -65,12 +70,13 @@ def test_corridor_between_rooms_close_to_hand_value() -> None:
     # 2 b + 4 (around both door corners, along the wall y = 2.5, seen by every route point
     # on the way) while the guard must run 4: v_game = sup 4 / (4 + 2 b) = v_I = 1.
     env = environment("rooms_corridor")
-    result = game_speed(env, _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]]))
+    result = game_speed(env, _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]]), **UNIFORM)
     assert 0.8 <= result.v_estimate <= 1.15
     assert result.v_conservative >= result.v_estimate
     assert math.isfinite(result.v_conservative)
     doc = result.to_dict()
-    assert set(doc) == {"v_estimate", "v_reactive", "v_conservative", "resolution", "seconds"}
+    keys = {"v_estimate", "v_reactive", "v_conservative", "resolution", "grid", "seconds"}
+    assert set(doc) == keys
     assert result.v_estimate <= result.v_reactive <= result.v_conservative
 
 
@@ -88,7 +94,8 @@ def test_faster_guard_keeps_every_safe_state(game: str) -> None:
 
 def test_conservative_safe_set_inside_estimate_safe_set() -> None:
     env = environment("rooms_corridor")
-    grid = build_grid(env, _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]]), resolution=0.5)
+    route = _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]])
+    grid = build_grid(env, route, resolution=0.5, **UNIFORM)
     for v in (0.5, 2.0, 8.0):
         cons = safe_set(grid, "conservative", v).safe
         rea = safe_set(grid, "reactive", v).safe
@@ -113,7 +120,8 @@ def test_conservative_at_least_estimate(case) -> None:
     vertices, ends = case
     env = Environment(vertices)
     assume(env.segment_in_polygon(ends[0], ends[1]))
-    result = game_speed(env, _route(ends, [[0, 1]]), resolution=env.diam / 12, time_limit_s=20)
+    route = _route(ends, [[0, 1]])
+    result = game_speed(env, route, resolution=env.diam / 12, time_limit_s=20, **UNIFORM)
     assert result.v_conservative >= result.v_reactive >= result.v_estimate
 
 
@@ -225,7 +233,7 @@ def test_graded_multi_step_game_policy_keeps_sight() -> None:
     # still a sound bound, checked by running its policy against a wall-hugging intruder
     env = environment("rooms_corridor")
     route = _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]])
-    grid = build_grid(env, route, resolution=0.5, reach_levels=(1.0, 0.5), grade_reflex=1)
+    grid = build_grid(env, route, resolution=0.5, reach_levels=(1.0, 0.5), grade_reflex=1, refine=0)
     assert len(grid.step_fractions) > 1
     result = game_speed(env, route, grid=grid)
     assert math.isfinite(result.v_conservative)
@@ -260,7 +268,7 @@ def test_substeps_policy_keeps_sight_and_walks_in_substeps() -> None:
     # decision moves at most r / K along the sample tree.
     env = environment("rooms_corridor")
     route = _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]])
-    grid = build_grid(env, route, resolution=0.25, substeps=4)
+    grid = build_grid(env, route, resolution=0.25, substeps=4, **UNIFORM)
     assert grid.sub_sees.shape[:2] == (1, 4)
     assert grid.sub_reach[0][-1] is grid.level_reach[0]
     # the first sub-step's neighbourhoods are inside the last one's
@@ -268,7 +276,7 @@ def test_substeps_policy_keeps_sight_and_walks_in_substeps() -> None:
     assert ((first > 0).astype(np.int8) - (last > 0).astype(np.int8)).max() <= 0
     result = game_speed(env, route, grid=grid)
     assert math.isfinite(result.v_conservative)
-    plain = game_speed(env, route, resolution=0.25)
+    plain = game_speed(env, route, resolution=0.25, **UNIFORM)
     assert result.v_conservative < plain.v_conservative  # measured: 2.75 vs 4.00
     policy = GamePolicy(grid, 1.1 * result.v_conservative, dt=0.05)
     assert policy.guaranteed
@@ -285,8 +293,9 @@ def test_refined_grid_covers_p_and_respects_finest_side() -> None:
     from proute.pipeline import plan
 
     p = plan(environment("comb").vertices.tolist(), seed=1)
-    base = build_grid(p.env, p.route, resolution=p.env.diam / 10, reach_levels=(1.0, 0.5))
-    grid = build_grid(p.env, p.route, resolution=p.env.diam / 10, reach_levels=(1.0, 0.5), refine=2)
+    options = {"resolution": p.env.diam / 10, "reach_levels": (1.0, 0.5), "grade_reflex": 0}
+    base = build_grid(p.env, p.route, refine=0, **options)
+    grid = build_grid(p.env, p.route, refine=2, **options)
     h = grid.resolution
     assert grid.sides.min() >= h / 2**3 * (1 - 1e-9)
     assert grid.n_cells >= base.n_cells

@@ -21,11 +21,12 @@ Time step
     the tree; moving only between samples, its speed is quantised to about
     ``delta / tau = v_I delta / (m h)`` (``v_I / 16`` with the defaults ``delta = h / 8``).
 Step levels and grading (the conservative game; :mod:`proute.game.solve`)
-    ``reach_levels`` (default ``(1.0,)``): fractions f of the step the guard may choose;
+    ``reach_levels`` (default ``(1.0, 0.5, 0.25)``, see Defaults): fractions f of the step
+    the guard may choose;
     at level f the intruder in c runs ``f m s_c`` (s_c the side of c's square when
     grading, else h) and
     ``N_C`` and ``sees_reach`` are computed per level (``level_reach``, ``level_sees``).
-Adaptive refinement (``refine`` rounds, default 0)
+Adaptive refinement (``refine`` rounds, default 2, see Defaults)
     The conservative game needs, after a step, one sample seeing whole the next
     neighbourhood of every cell the intruder may have reached. Where no sample sees
     the two-step neighbourhood ``N(N(c))`` (shortest level, first sub-step) whole, c and
@@ -39,9 +40,26 @@ Sub-steps (the conservative game; :mod:`proute.game.solve`)
     guard's samples there only have to see ``N_C`` at that fraction whole
     (``sub_reach``, ``sub_sees``); K = 1 is the plain rule (the whole move sees the whole
     step's neighbourhood).
-    ``grade_reflex`` (default 0): squares within one side of a reflex vertex are split
+    ``grade_reflex`` (default 2, see Defaults): squares within one side of a reflex vertex
+    are split
     into quarters that many times, so cells and their steps shrink toward reflex
     vertices (where the guard has to stand on an essential cut to see both edges).
+Defaults (issue 19)
+    The uniform grid (one level, no grading, no refinement) certifies no finite speed on
+    most polygons with a reflex vertex the route must hand over: near a reflex vertex
+    the step's neighbourhood is seen whole from one sample only. The defaults are the
+    graded grid of issue 8 (levels ``(1, 1/2, 1/4)``, ``grade_reflex = 2``,
+    ``refine = 2``) at ``h = diam / 40``: measured on the 68 shared simple polygons up to
+    44 vertices and the viewer's 3 examples, route of ``plan(seed=1)`` (bench/game.py,
+    table 0; numbers in the docs/maths.md game section), it makes ``v_conservative``
+    finite where the uniform grid did not, for a few times its seconds. Finer grids
+    (``diam / 60``) and more rounds cost more than they gained. :meth:`GameGrid.describe`
+    is what the plan document reports as ``speeds.game.grid``, and
+    :func:`grid_options` turns it back into these arguments (a stored plan's grid is
+    rebuilt as it was solved). Polygons with holes take the same defaults: a hole's
+    vertices are reflex vertices of P, so grading refines around holes too; the
+    whole-cell visibility argument below needs P simply connected and must be
+    strengthened for holes (cells around a hole) before the bound holds there.
 Intruder moves
     ``N_C(c)``: every cell meeting the component of ``(c + disc(R_I)) ∩ P`` that holds c.
     That set contains every point reachable from c along a path of length <= R_I inside P
@@ -68,6 +86,7 @@ for one sample against all targets at once by :func:`sees_many` (the batched for
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -83,7 +102,17 @@ from proute.geometry import Environment
 from proute.geometry.predicates import cross2, point_segment_distance
 from proute.route import Route, TreeIndex
 
-__all__ = ["GameGrid", "PointSites", "build_grid", "classify_points", "sees_many"]
+__all__ = [
+    "DEFAULT_GRADE_REFLEX",
+    "DEFAULT_REACH_LEVELS",
+    "DEFAULT_REFINE",
+    "GameGrid",
+    "PointSites",
+    "build_grid",
+    "classify_points",
+    "grid_options",
+    "sees_many",
+]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -93,6 +122,25 @@ BoolArray = NDArray[np.bool_]
 #: cos(pi / (4 * _QUAD_SEGS)) so that the polygon circumscribes the true disc.
 _QUAD_SEGS = 16
 _DUST = 1e-9
+
+#: The default grid of :func:`build_grid` (module docstring, Defaults; issue 19):
+#: guard-chosen step lengths 1, 1/2, 1/4 of tau, squares graded twice toward reflex
+#: vertices, two rounds of adaptive refinement.
+DEFAULT_REACH_LEVELS: tuple[float, ...] = (1.0, 0.5, 0.25)
+DEFAULT_GRADE_REFLEX = 2
+DEFAULT_REFINE = 2
+#: The :func:`build_grid` arguments :meth:`GameGrid.describe` reports (with ``cells``
+#: and ``samples``); :func:`grid_options` keeps only these.
+_OPTION_KEYS = (
+    "resolution",
+    "intruder_reach",
+    "guard_step",
+    "max_split",
+    "reach_levels",
+    "grade_reflex",
+    "refine",
+    "substeps",
+)
 
 
 # ----------------------------------------------------------------------- line of sight
@@ -326,6 +374,11 @@ class GameGrid:
         Per level and sub-step j = 1..K: N_C (C, C) at reach ``(j / K) f m s_c``, and
         (L, K, G, C) "g sees every cell of it whole". The last sub-step is the level's
         whole step (``sub_reach[l][-1] is level_reach[l]``).
+    max_split, grade_reflex, refine
+        The :func:`build_grid` arguments the grid was built with (``refine`` as asked;
+        ``refine_rounds`` the rounds that split cells, fewer when none was left to split).
+    refine_rounds
+        Rounds of adaptive refinement that split cells.
     seconds
         Time to build.
     """
@@ -359,12 +412,44 @@ class GameGrid:
     substeps: int
     sub_reach: tuple[tuple[sparse.csr_array, ...], ...]
     sub_sees: BoolArray
+    max_split: int
+    grade_reflex: int
+    refine: int
+    refine_rounds: int
     seconds: float
 
     @property
     def step_durations(self) -> FloatArray:
         """(K,) the conservative game's distinct step durations (``<= tau``)."""
         return self.tau * self.step_fractions
+
+    def describe(self) -> dict[str, Any]:
+        """The grid as ``speeds.game.grid`` of the plan document reports it (API.md).
+
+        The :func:`build_grid` arguments it was built with (``reach_levels`` as a list,
+        descending), so that ``build_grid(env, route, intruder_speed=...,
+        **grid_options(grid.describe()))`` builds it again, plus its size: ``cells`` C
+        and ``samples`` G.
+
+        Returns
+        -------
+        dict
+            ``resolution``, ``intruder_reach``, ``guard_step``, ``max_split``,
+            ``reach_levels``, ``grade_reflex``, ``refine``, ``substeps``, ``cells``,
+            ``samples``.
+        """
+        return {
+            "resolution": float(self.resolution),
+            "intruder_reach": float(self.intruder_reach),
+            "guard_step": float(self.guard_step),
+            "max_split": int(self.max_split),
+            "reach_levels": [float(f) for f in self.reach_levels],
+            "grade_reflex": int(self.grade_reflex),
+            "refine": int(self.refine),
+            "substeps": int(self.substeps),
+            "cells": self.n_cells,
+            "samples": self.n_samples,
+        }
 
     @property
     def n_cells(self) -> int:
@@ -643,10 +728,10 @@ def build_grid(
     intruder_reach: float = 2.0,
     guard_step: float | None = None,
     max_split: int = 3,
-    reach_levels: tuple[float, ...] = (1.0,),
-    grade_reflex: int = 0,
+    reach_levels: tuple[float, ...] | None = None,
+    grade_reflex: int | None = None,
     substeps: int = 1,
-    refine: int = 0,
+    refine: int | None = None,
 ) -> GameGrid:
     """Discretise P and the route for the game (module docstring; issue 8).
 
@@ -670,16 +755,20 @@ def build_grid(
         Fractions f in (0, 1] of ``tau`` for the conservative game's adaptive step: each
         cell gets the largest f such that some sample sees every cell within ``f m h``
         of it whole (the smallest f when none does). ``(1.0,)`` is a uniform step.
+        None: :data:`DEFAULT_REACH_LEVELS`.
     grade_reflex
         Squares within one side of a reflex vertex are split into quarters, this many
         times (a mesh graded toward reflex vertices; at most ``max_split``). With
         grading a cell's reach is ``m`` times its own square's side (else ``m h``).
+        None: :data:`DEFAULT_GRADE_REFLEX`; 0 with ``refine = 0`` and
+        ``reach_levels = (1.0,)`` is the uniform grid of issue 8.
     substeps
         K >= 1: sub-steps per step of the conservative game (module docstring).
     refine
         Rounds of adaptive refinement (module docstring): cells whose smallest
         neighbourhood no sample sees whole are split, with that neighbourhood's cells,
         down to ``h / 2**max_split``. Implies graded reach (``m`` times a cell's side).
+        None: :data:`DEFAULT_REFINE`.
 
     Returns
     -------
@@ -703,6 +792,9 @@ def build_grid(
     ):
         if not (math.isfinite(value) and value > 0):
             raise InvalidOption(f"{name} must be a positive number, got {value}", field=name)
+    reach_levels = DEFAULT_REACH_LEVELS if reach_levels is None else reach_levels
+    grade_reflex = DEFAULT_GRADE_REFLEX if grade_reflex is None else grade_reflex
+    refine = DEFAULT_REFINE if refine is None else refine
     levels = np.array(sorted({float(f) for f in reach_levels}, reverse=True))
     if len(levels) == 0 or not (
         np.isfinite(levels).all() and levels.min() > 0 and levels.max() <= 1
@@ -712,8 +804,13 @@ def build_grid(
         )
     if route.n_vertices == 0:
         raise InvalidOption("the route has no vertex", field="route")
-    if isinstance(refine, bool) or not isinstance(refine, int) or not 0 <= refine <= 8:
-        raise InvalidOption(f"refine must be an integer in [0, 8], got {refine!r}", field="refine")
+    for name, count in (
+        ("max_split", max_split),
+        ("grade_reflex", grade_reflex),
+        ("refine", refine),
+    ):
+        if isinstance(count, bool) or not isinstance(count, int) or not 0 <= count <= 8:
+            raise InvalidOption(f"{name} must be an integer in [0, 8], got {count!r}", field=name)
     if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= 64:
         raise InvalidOption(
             f"substeps must be an integer in [1, 64], got {substeps!r}", field="substeps"
@@ -746,10 +843,12 @@ def build_grid(
     sub_mats, sub_sees, steps, cell_step = _level_reach(
         env, cells, intruder_reach * own, levels, sees_cell, substeps
     )
+    rounds = 0
     for _ in range(refine):
         split = _to_refine(sub_mats, sees_cell, sides, h / 2**max_split)
         if not split.any():
             break
+        rounds += 1
         new_cells, new_nominal, new_sides = _split(
             env, cells[split], nominal[split], sides[split], h
         )
@@ -800,5 +899,32 @@ def build_grid(
         substeps=int(substeps),
         sub_reach=tuple(tuple(row) for row in sub_mats),
         sub_sees=sub_sees,
+        max_split=int(max_split),
+        grade_reflex=int(grade_reflex),
+        refine=int(refine),
+        refine_rounds=rounds,
         seconds=time.perf_counter() - start,
     )
+
+
+def grid_options(description: Mapping[str, Any]) -> dict[str, Any]:
+    """The :func:`build_grid` arguments of a grid description (:meth:`GameGrid.describe`).
+
+    ``speeds.game.grid`` of a stored plan document gives back the grid its speeds were
+    solved on: ``build_grid(env, route, intruder_speed=v_I, **grid_options(grid))``.
+    Sizes (``cells``, ``samples``) and unknown keys are dropped; ``reach_levels`` becomes
+    a tuple.
+
+    Parameters
+    ----------
+    description
+        A mapping with some of the keys of :meth:`GameGrid.describe`.
+
+    Returns
+    -------
+    dict
+    """
+    out = {key: description[key] for key in _OPTION_KEYS if key in description}
+    if "reach_levels" in out:
+        out["reach_levels"] = tuple(float(f) for f in out["reach_levels"])
+    return out

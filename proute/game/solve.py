@@ -87,7 +87,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -458,6 +458,9 @@ class GameResult:
         The discretisation (:class:`~proute.game.grid.GameGrid`).
     rounds
         Kleene rounds over both searches.
+    grid
+        The grid the speeds were solved on (:meth:`~proute.game.grid.GameGrid.describe`):
+        the plan document's ``speeds.game.grid``.
     """
 
     v_estimate: float
@@ -476,14 +479,20 @@ class GameResult:
     intruder_reach: float
     intruder_speed: float
     rounds: int
+    grid: Mapping[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """``speeds.game`` of the plan document (API.md): unbounded speeds are null."""
+        """``speeds.game`` of the plan document (API.md): unbounded speeds are null.
+
+        ``grid`` says which grid the speeds were solved on (issue 19), so that a stored
+        plan's policy is rebuilt on it (:func:`~proute.game.grid.grid_options`).
+        """
         return {
             "v_estimate": _json_speed(self.v_estimate),
             "v_reactive": _json_speed(self.v_reactive),
             "v_conservative": _json_speed(self.v_conservative),
             "resolution": self.resolution,
+            "grid": dict(self.grid),
             "seconds": self.seconds,
         }
 
@@ -543,7 +552,8 @@ def game_speed(
         A prebuilt discretisation (then the discretisation arguments are ignored).
     **grid_options
         Further :func:`~proute.game.grid.build_grid` options (``substeps``,
-        ``reach_levels``, ``grade_reflex``, ``max_split``).
+        ``reach_levels``, ``grade_reflex``, ``refine``, ``max_split``; their defaults are
+        the graded grid of issue 19, :mod:`proute.game.grid`, Defaults).
 
     Returns
     -------
@@ -629,6 +639,7 @@ def game_speed(
         intruder_reach=grid.intruder_reach,
         intruder_speed=grid.intruder_speed,
         rounds=rounds,
+        grid=grid.describe(),
     )
 
 
@@ -692,10 +703,23 @@ def game_convergence(
     )
 
 
-def attach_game(plan: Any, *, resolution: float | None = None, **options: Any) -> Any:
+def attach_game(
+    plan: Any,
+    *,
+    resolution: float | None = None,
+    grade_reflex: int | None = None,
+    refine: int | None = None,
+    **options: Any,
+) -> Any:
     """A copy of ``plan`` whose ``extras["game"]`` is :meth:`GameResult.to_dict`.
 
-    :meth:`proute.pipeline.Plan.to_dict` reports it as ``speeds.game`` (API.md).
+    :meth:`proute.pipeline.Plan.to_dict` reports it as ``speeds.game`` (API.md), with
+    ``speeds.game.grid`` saying which grid was used. The keyword names are those of the
+    service's ``GameOptions`` (``service/schemas.py``), so that
+    ``attach_game(plan, **req.game.model_dump(exclude={"enabled"}))`` passes a request's
+    options through; None means the :func:`~proute.game.grid.build_grid` default (the
+    graded grid of issue 19, which certifies a finite speed where the uniform one does
+    not: :mod:`proute.game.grid`, Defaults).
 
     Parameters
     ----------
@@ -703,8 +727,13 @@ def attach_game(plan: Any, *, resolution: float | None = None, **options: Any) -
         A :class:`proute.pipeline.Plan`.
     resolution
         h (default ``diam / 40``).
+    grade_reflex
+        Grading toward reflex vertices (default
+        :data:`~proute.game.grid.DEFAULT_GRADE_REFLEX`).
+    refine
+        Rounds of adaptive refinement (default :data:`~proute.game.grid.DEFAULT_REFINE`).
     **options
-        Passed to :func:`game_speed`.
+        Passed to :func:`game_speed` (and on to :func:`~proute.game.grid.build_grid`).
 
     Returns
     -------
@@ -715,6 +744,8 @@ def attach_game(plan: Any, *, resolution: float | None = None, **options: Any) -
         plan.route,
         intruder_speed=plan.intruder_speed,
         resolution=resolution,
+        grade_reflex=grade_reflex,
+        refine=refine,
         **options,
     )
     extras: Mapping[str, Any] = {**plan.extras, "game": result.to_dict()}
