@@ -1,23 +1,27 @@
-"""Benchmark of the discretised pursuit game (issue 8): v' against v_game, and convergence.
+"""Benchmark of the discretised pursuit game (issues 8, 19): v' against v_game, and convergence.
 
-Usage: ``python bench/game.py [--max-n 100] [--per-set 3] [--time-limit 60]``
+Usage: ``python bench/game.py [--max-n 100] [--per-set 3] [--examples] [--time-limit 60]``
+(issue 19's measurement: ``--max-n 44 --per-set 100 --examples --skip 3``).
 
-Table 1: shared polygons (no holes, n <= max_n, the first ``per_set`` of every set), the
-route of ``proute.pipeline.plan(seed=1)``: v' (SPEC.md 7) and the three games of
-:mod:`proute.game.solve` on the default grid (h = diam / 40, m = 2): the estimate, the
-reactive game (the issue's "conservative" discretisation; not a bound) and the certified
-bound, their ratios, cells, samples, seconds; where the uniform bound is infinite, the
-certified bound on the graded grid ``GRADED`` (guard-chosen step lengths 1, 1/2, 1/4 of
-tau, a mesh graded twice toward reflex vertices, two rounds of adaptive refinement) on
-the first ``--graded`` (30) of them.
-Table 2: the simulator's intruders against the certified policy at 1.1 x v_conservative
-(its claim: LOS 1.0, guaranteed), the reactive policy at 1.1 x v_reactive (the issue's
-claim for its "conservative" speed: LOS 1.0, not guaranteed), the estimate's policy at
-1.1 x v_estimate (how far the estimate can be trusted) and, for reference, Algorithm 4
-at 1.1 x v', ``--steps`` steps; ``--factors 1.1,2,4`` repeats it at larger multiples.
+Table 1: shared polygons (no holes, n <= max_n, the first ``per_set`` of every set; with
+``--examples`` also the viewer's bundled examples), the route of
+``proute.pipeline.plan(seed=1)``: v' (SPEC.md 7) and the three games of
+:mod:`proute.game.solve` on the default grid (h = diam / 40, m = 2, graded since issue
+19: guard-chosen step lengths 1, 1/2, 1/4 of tau, a mesh graded twice toward reflex
+vertices, two rounds of adaptive refinement; :mod:`proute.game.grid`, Defaults): the
+estimate, the reactive game (issue 8's "conservative" discretisation; not a bound) and
+the certified bound, their ratios, cells, samples, seconds; then, for comparison, issue
+8's uniform grid ``UNIFORM`` on the first ``--uniform`` (30) of them. A summary says on how
+many polygons each grid certifies a finite speed, and the median and maximum seconds.
+Table 2: the simulator's intruders against the certified policy at factor x
+v_conservative (at 1.1 its claim: LOS 1.0, guaranteed; at 0.5 where LOS is lost), the
+reactive policy at factor x v_reactive (not guaranteed), the estimate's policy at
+factor x v_estimate (how far the estimate can be trusted) and, for reference, Algorithm 4
+at factor x v', ``--steps`` steps, for every factor of ``--factors`` (default 1.1,0.5);
+``--guards game`` keeps only the certified policy.
 Table 3: convergence on rooms_corridor (hand-derived value 1.0) over a schedule of
-(h, m, K) and on a few shared polygons (graded grid) at h, h/2, h/4 (m = 2, 2.83, 4),
-h = diam / 20.
+(h, m, K) on the uniform grid and on a few shared polygons (default grid) at h, h/2, h/4
+(m = 2, 2.83, 4), h = diam / 20.
 """
 
 from __future__ import annotations
@@ -34,8 +38,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 POLYGONS = ROOT / ".." / "shared" / "polygons"
-#: The graded grid of table 1 (build_grid options).
-GRADED = {"reach_levels": (1.0, 0.5, 0.25), "grade_reflex": 2, "refine": 2}
+EXAMPLES = ROOT / "service" / "static" / "examples"
+#: Issue 8's uniform grid, the default before issue 19 (build_grid options).
+UNIFORM = {"reach_levels": (1.0,), "grade_reflex": 0, "refine": 0}
 #: rooms_corridor schedule of table 3: (h, m, substeps).
 CORRIDOR_SCHEDULE = [(0.4, 2, 1), (0.2, 2, 1), (0.2, 2, 4), (0.1, 4, 1), (0.1, 4, 4), (0.05, 4, 1)]
 
@@ -50,9 +55,12 @@ def _ratio(a: float, b: float) -> str:
     return f"{a / b:.2f}"
 
 
-def _polygons(max_n: int, per_set: int) -> list[tuple[str, list[list[float]]]]:
+def _polygons(
+    max_n: int, per_set: int, examples: bool = False
+) -> list[tuple[str, list[list[float]]]]:
     manifest = json.loads((POLYGONS / "manifest.json").read_text())
-    out, seen = [], {}
+    out: list[tuple[str, list[list[float]]]] = []
+    seen: dict[str, int] = {}
     for entry in manifest:
         if entry.get("holes", 0) or entry["n"] > max_n:
             continue
@@ -61,6 +69,10 @@ def _polygons(max_n: int, per_set: int) -> list[tuple[str, list[list[float]]]]:
         seen[entry["set"]] = seen.get(entry["set"], 0) + 1
         data = json.loads((POLYGONS / entry["file"]).read_text())
         out.append((entry["name"], data["vertices"]))
+    if examples:
+        for entry in json.loads((EXAMPLES / "index.json").read_text()):
+            data = json.loads((EXAMPLES / entry["file"]).read_text())
+            out.append(("example " + entry["id"], data["polygon"]))
     return out
 
 
@@ -84,8 +96,9 @@ def table_speeds(args: argparse.Namespace) -> list[tuple]:
         f"{'v_rea':>7s} {'v_cons':>7s} {'vp/est':>7s} {'rea/est':>7s} {'cons/est':>8s} "
         f"{'plan_s':>7s} {'game_s':>7s} status"
     )
-    rows, graded_left = [], args.graded
-    for name, vertices in _polygons(args.max_n, args.per_set):
+    rows, uniform_left = [], args.uniform
+    tally: dict[str, list[tuple[bool, float]]] = {"default": [], "uniform": []}
+    for name, vertices in _polygons(args.max_n, args.per_set, args.examples):
         t0 = time.perf_counter()
         try:
             p = plan(vertices, seed=1)
@@ -93,16 +106,24 @@ def table_speeds(args: argparse.Namespace) -> list[tuple]:
             print(f"{name[:34]:34s} plan failed: {type(exc).__name__}: {exc}"[:160])
             continue
         plan_s = time.perf_counter() - t0
-        r = game_speed(p.env, p.route, time_limit_s=args.time_limit)
+        grid = build_grid(p.env, p.route, intruder_speed=p.intruder_speed)
+        r = game_speed(p.env, p.route, grid=grid, time_limit_s=args.time_limit)
         print(_row(name, p.env.n, p, r, plan_s))
-        rows.append((name, p, r, None))
-        if math.isinf(r.v_conservative) and graded_left > 0:
-            graded_left -= 1
-            grid = build_grid(p.env, p.route, **GRADED)
-            g = game_speed(p.env, p.route, grid=grid, time_limit_s=args.time_limit)
-            print(_row(name + " graded", p.env.n, p, g, None))
-            rows.append((name + " graded", p, g, grid))
+        rows.append((name, p, r, grid))
+        tally["default"].append((math.isfinite(r.v_conservative), r.seconds))
+        if uniform_left > 0:
+            uniform_left -= 1
+            u = game_speed(p.env, p.route, time_limit_s=args.time_limit, **UNIFORM)
+            print(_row(name + " uniform", p.env.n, p, u, None))
+            tally["uniform"].append((math.isfinite(u.v_conservative), u.seconds))
         sys.stdout.flush()
+    for label, runs in tally.items():
+        if runs:
+            seconds = np.array([s for _, s in runs])
+            print(
+                f"{label} grid: v_cons finite on {sum(f for f, _ in runs)}/{len(runs)}, "
+                f"game seconds median {np.median(seconds):.2f}, max {seconds.max():.2f}"
+            )
     return rows
 
 
@@ -111,13 +132,15 @@ def table_policies(args: argparse.Namespace, rows: list[tuple]) -> None:
 
     Each guard runs at ``factor`` x its own speed for every factor of ``--factors``:
     the certified policy at v_cons, the reactive one at v_rea, the estimate's at v_est,
-    and (reference) Algorithm 4's urgent rule at v' (``"paper"``, on the uniform rows).
+    and (reference) Algorithm 4's margin rule at v' (``"paper"``).
     """
-    from proute.game import GamePolicy, build_grid
+    from proute.game import GamePolicy
     from proute.simulate import simulate
     from proute.tracking import TrackingContext
 
     factors = [float(f) for f in args.factors.split(",")]
+    wanted = {g.strip() for g in args.guards.split(",") if g.strip()}
+    kept: dict[tuple[str, float], list[float]] = {}  # (guard, factor) -> LOS fractions
     print()
     print(
         f"policies, {args.steps} steps, dt <= 0.05, at factor x their speed: certified "
@@ -134,13 +157,10 @@ def table_policies(args: argparse.Namespace, rows: list[tuple]) -> None:
             ("game_reactive", r.v_reactive),
             ("game_estimate", r.v_estimate),
         ]
-        if grid is None:  # the paper's guard once per polygon (graded rows repeat it)
-            guards.append(("paper", p.v_prime))
+        guards.append(("paper", p.v_prime))
         for guard, value in guards:
-            if not math.isfinite(value):
+            if not math.isfinite(value) or guard not in wanted:
                 continue
-            if grid is None:
-                grid = build_grid(p.env, p.route, intruder_speed=p.intruder_speed)
             durations = grid.step_durations if guard == "game" else np.array([grid.tau])
             # every step duration is a power-of-two multiple of the shortest one
             shortest = float(durations.min())
@@ -169,6 +189,7 @@ def table_policies(args: argparse.Namespace, rows: list[tuple]) -> None:
                             f"{name[:34]:34s} {guard} {strategy}: {type(exc).__name__}: {exc}"[:160]
                         )
                         continue
+                    kept.setdefault((guard, factor), []).append(s.los_fraction)
                     first = "-" if s.first_loss is None else str(s.first_loss["step"])
                     print(
                         f"{name[:34]:34s} {guard:>13s} {factor:6.2f} {dt:5.3f} {speed:7.3f} "
@@ -177,6 +198,11 @@ def table_policies(args: argparse.Namespace, rows: list[tuple]) -> None:
                         f"{s.intruder_violations:4d} {guaranteed}"
                     )
                     sys.stdout.flush()
+    for (guard, factor), los in sorted(kept.items()):
+        print(
+            f"{guard} at {factor:g} x its speed: LOS kept in {sum(f == 1.0 for f in los)}/"
+            f"{len(los)} runs, lowest LOS {min(los):.3f}"
+        )
 
 
 def _conv_row(name: str, r, substeps: int) -> str:
@@ -212,19 +238,19 @@ def table_convergence(args: argparse.Namespace, rows: list[tuple]) -> None:
             intruder_reach=m,
             substeps=k,
             time_limit_s=args.convergence_time_limit,
+            **UNIFORM,
         )
         print(_conv_row("rooms_corridor (route y=2)", r, k))
         sys.stdout.flush()
-    # shared polygons: the graded grid (the uniform bound is infinite on most of them)
-    graded = [row for row in rows if row[3] is not None and math.isfinite(row[2].v_conservative)]
-    for name, p, _, _ in graded[: args.convergence]:
+    # shared polygons: the default (graded) grid; the uniform bound is infinite on most
+    finite = [row for row in rows if math.isfinite(row[2].v_conservative)]
+    for name, p, _, _ in finite[: args.convergence]:
         levels = game_convergence(
             p.env,
             p.route,
             resolution=p.env.diam / 20,
             levels=3,
             time_limit_s=args.convergence_time_limit,
-            **GRADED,
         )
         for r in levels:
             print(_conv_row(name, r, 1))
@@ -238,12 +264,16 @@ def main() -> None:
     parser.add_argument("--per-set", type=int, default=3)
     parser.add_argument("--time-limit", type=float, default=60.0)
     parser.add_argument("--convergence", type=int, default=3, help="shared polygons, table 3")
-    parser.add_argument("--graded", type=int, default=30, help="graded bounds in table 1")
+    parser.add_argument("--uniform", type=int, default=30, help="uniform-grid rows, table 1")
+    parser.add_argument("--examples", action="store_true", help="add the viewer's examples")
     parser.add_argument(
         "--convergence-time-limit", type=float, default=300.0, help="per game, table 3"
     )
     parser.add_argument("--steps", type=int, default=2000, help="simulation steps, table 2")
-    parser.add_argument("--factors", default="1.1", help="speed multiples in table 2, e.g. 1.1,2,4")
+    parser.add_argument("--factors", default="1.1,0.5", help="speed multiples in table 2")
+    parser.add_argument(
+        "--guards", default="game,game_reactive,game_estimate,paper", help="guards in table 2"
+    )
     parser.add_argument("--skip", default="", help="tables to skip, e.g. '2,3'")
     args = parser.parse_args()
     skip = {t.strip() for t in args.skip.split(",") if t.strip()}
