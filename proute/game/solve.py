@@ -393,14 +393,20 @@ def _bisect(
     grid: GameGrid,
     game: Game,
     speeds: NDArray[np.float64],
-    lo: int,
+    search: _Search,
     tolerance: float,
     deadline: float,
     max_tests: int,
 ) -> _Search:
+    """Bisect ``speeds`` from ``search`` (its ``lo`` a known infeasible index, or -1).
+
+    ``search`` is updated in place, so that when the time limit interrupts the search
+    (``_Timeout``) the caller keeps the smallest feasible speed found so far (a valid
+    bound for the conservative game).
+    """
     comps = _game_components(grid, game)
     radii = speeds  # bisection over candidate speeds (the name is kept for the bracket)
-    search = _Search(lo, len(radii), None)
+    lo = search.lo
     start = _initial(grid, game)
 
     def test(k: int) -> bool:
@@ -586,29 +592,32 @@ def game_speed(
     speeds_est = _speeds(grid, "estimate")  # the reactive game has the same candidates
     speeds_cons = _speeds(grid, "conservative")
     status = "ok"
-    rounds = 0
     est = _Search(-1, len(speeds_est), None)
     rea = _Search(-1, len(speeds_est), None)
     cons = _Search(-1, len(speeds_cons), None)
+    # One uniform step: conservative-safe implies reactive- and estimate-safe (module
+    # docstring), so the cheap games run first and their infeasible speeds start the
+    # certified search. Otherwise (the graded default) nothing carries over, and the
+    # certified search runs first: it is the one a policy and a 409 depend on, so a
+    # time limit should cut the others.
+    uniform = len(grid.step_fractions) == 1 and grid.substeps == 1
     try:
-        est = _bisect(grid, "estimate", speeds_est, -1, tolerance, deadline, max_tests)
-        rounds += est.rounds
+        if conservative and not uniform:
+            _bisect(grid, "conservative", speeds_cons, cons, tolerance, deadline, max_tests)
+        _bisect(grid, "estimate", speeds_est, est, tolerance, deadline, max_tests)
         if reactive:
             # reactive-safe implies estimate-safe: the estimate's infeasible speeds are
             # infeasible here too
-            rea = _bisect(grid, "reactive", speeds_est, est.lo, tolerance, deadline, max_tests)
-            rounds += rea.rounds
-        if conservative:
-            # one uniform step: conservative-safe implies reactive- and estimate-safe
-            # (module docstring), so their infeasible speeds are infeasible here too
-            lo = -1
+            rea.lo = est.lo
+            _bisect(grid, "reactive", speeds_est, rea, tolerance, deadline, max_tests)
+        if conservative and uniform:
             floor = rea.lo if reactive else est.lo
-            if len(grid.step_fractions) == 1 and grid.substeps == 1 and floor >= 0:
-                lo = int(np.searchsorted(speeds_cons, speeds_est[floor], side="right")) - 1
-            cons = _bisect(grid, "conservative", speeds_cons, lo, tolerance, deadline, max_tests)
-            rounds += cons.rounds
+            if floor >= 0:
+                cons.lo = int(np.searchsorted(speeds_cons, speeds_est[floor], side="right")) - 1
+            _bisect(grid, "conservative", speeds_cons, cons, tolerance, deadline, max_tests)
     except _Timeout:
         status = "time_limit"
+    rounds = est.rounds + rea.rounds + cons.rounds
     tau = grid.tau
     v_est = _speed(speeds_est, est.hi)
     v_rea = _speed(speeds_est, rea.hi) if reactive else math.nan

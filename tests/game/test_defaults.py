@@ -153,3 +153,34 @@ def test_build_grid_refuses_bad_counts(field: str, bad: object) -> None:
     with pytest.raises(InvalidOption) as caught:
         build_grid(env, Route(np.array([[2.0, 2.0]]), np.zeros((0, 2), np.int64)), **{field: bad})
     assert caught.value.details["field"] == field
+
+
+def test_time_limit_keeps_the_feasible_speed_found(monkeypatch: pytest.MonkeyPatch) -> None:
+    # a certified search cut by the time limit still reports the smallest feasible speed
+    # it found (a valid bound), not null; on the graded default it runs first
+    import proute.game.solve as solve
+    from proute.route import Route
+
+    env = environment("rooms_corridor")
+    route = Route(np.array([[4.0, 2.0], [8.0, 2.0]]), np.array([[0, 1]]))
+    grid = build_grid(env, route, resolution=0.5)
+    full = game_speed(env, route, grid=grid)
+    assert math.isfinite(full.v_conservative) and full.status == "ok"
+    real = solve._fixed_point
+    calls: list[str] = []
+
+    def time_runs_out_after_two(grid, game, *args, **kwargs):  # type: ignore[no-untyped-def]
+        # the certified search tests speed 0 (infeasible), the top speed (feasible), then
+        # bisects: the time runs out at its third fixed point
+        calls.append(game)
+        if len(calls) > 2:
+            raise solve._Timeout
+        return real(grid, game, *args, **kwargs)
+
+    monkeypatch.setattr(solve, "_fixed_point", time_runs_out_after_two)
+    cut = game_speed(env, route, grid=grid)
+    assert calls[:2] == ["conservative", "conservative"]
+    assert cut.status == "time_limit"
+    assert math.isfinite(cut.v_conservative)
+    assert cut.v_conservative >= full.v_conservative
+    assert math.isinf(cut.v_reactive)  # never reached (the estimate is capped at the bound)
