@@ -32,6 +32,7 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -40,7 +41,7 @@ sys.path.insert(0, str(ROOT))
 POLYGONS = ROOT / ".." / "shared" / "polygons"
 EXAMPLES = ROOT / "service" / "static" / "examples"
 #: Issue 8's uniform grid, the default before issue 19 (build_grid options).
-UNIFORM = {"reach_levels": (1.0,), "grade_reflex": 0, "refine": 0}
+UNIFORM: dict[str, Any] = {"reach_levels": (1.0,), "grade_reflex": 0, "refine": 0}
 #: rooms_corridor schedule of table 3: (h, m, substeps).
 CORRIDOR_SCHEDULE = [(0.4, 2, 1), (0.2, 2, 1), (0.2, 2, 4), (0.1, 4, 1), (0.1, 4, 4), (0.05, 4, 1)]
 
@@ -148,7 +149,8 @@ def table_policies(args: argparse.Namespace, rows: list[tuple]) -> None:
     )
     print(
         f"{'polygon':34s} {'guard':>13s} {'factor':>6s} {'dt':>5s} {'v_g':>7s} "
-        f"{'intruder':>18s} {'LOS':>6s} {'first':>6s} {'max_v':>7s} off cap intr guaranteed"
+        f"{'intruder':>18s} {'LOS':>6s} {'first':>6s} {'max_v':>7s} off cap intr guaranteed "
+        "safe (cells with a safe guard start; below 1 the game itself says where LOS is lost)"
     )
     for name, p, r, grid in rows:
         ctx = TrackingContext.from_plan(p)
@@ -168,9 +170,12 @@ def table_policies(args: argparse.Namespace, rows: list[tuple]) -> None:
             for factor in factors:
                 speed = factor * value if value > 0 else 0.01 * p.intruder_speed
                 guaranteed: bool | str = "-"
+                safe = "-"
                 if guard != "paper":
                     game = "conservative" if guard == "game" else guard.removeprefix("game_")
-                    guaranteed = GamePolicy(grid, speed, dt=dt, game=game).guaranteed
+                    policy = GamePolicy(grid, speed, dt=dt, game=game)
+                    guaranteed = policy.guaranteed
+                    safe = f"{policy.fixed_point.safe.any(axis=0).mean():.3f}"
                 for strategy in ("random_waypoints", "greedy_escape", "worst_pair_shuttle"):
                     extra = {} if guard == "paper" else {"game_grid": grid}
                     try:
@@ -185,8 +190,11 @@ def table_policies(args: argparse.Namespace, rows: list[tuple]) -> None:
                             **extra,
                         )
                     except Exception as exc:  # a bench reports failures instead of stopping
+                        # NoFeasibleStart: no intruder start has a safe guard sample
+                        kept.setdefault((guard, factor), []).append(math.nan)
                         print(
-                            f"{name[:34]:34s} {guard} {strategy}: {type(exc).__name__}: {exc}"[:160]
+                            f"{name[:34]:34s} {guard:>13s} {factor:6.2f} {strategy} safe {safe}: "
+                            f"{type(exc).__name__}: {exc}"[:200]
                         )
                         continue
                     kept.setdefault((guard, factor), []).append(s.los_fraction)
@@ -195,13 +203,15 @@ def table_policies(args: argparse.Namespace, rows: list[tuple]) -> None:
                         f"{name[:34]:34s} {guard:>13s} {factor:6.2f} {dt:5.3f} {speed:7.3f} "
                         f"{strategy:>18s} {s.los_fraction:6.3f} {first:>6s} "
                         f"{s.max_guard_speed:7.3f} {s.off_route:3d} {s.speed_cap_violations:3d} "
-                        f"{s.intruder_violations:4d} {guaranteed}"
+                        f"{s.intruder_violations:4d} {guaranteed!s:>10s} {safe}"
                     )
                     sys.stdout.flush()
     for (guard, factor), los in sorted(kept.items()):
+        ran = [f for f in los if not math.isnan(f)]
+        lowest = f"{min(ran):.3f}" if ran else "-"
         print(
-            f"{guard} at {factor:g} x its speed: LOS kept in {sum(f == 1.0 for f in los)}/"
-            f"{len(los)} runs, lowest LOS {min(los):.3f}"
+            f"{guard} at {factor:g} x its speed: LOS kept in {sum(f == 1.0 for f in ran)}/"
+            f"{len(los)} runs, lowest LOS {lowest}, no safe start in {len(los) - len(ran)}"
         )
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -20,7 +21,7 @@ from tests.scenes import SCENE_NAMES, environment
 #: The uniform grid of issue 8 (one step level, no grading, no refinement): the tests of
 #: its hand-derived value and of the order of its three speeds pin it, as the default
 #: grid is graded since issue 19 (proute/game/grid.py, Defaults).
-UNIFORM = {"reach_levels": (1.0,), "grade_reflex": 0, "refine": 0}
+UNIFORM: dict[str, Any] = {"reach_levels": (1.0,), "grade_reflex": 0, "refine": 0}
 
 
 def _route(vertices: list[list[float]], edges: list[list[int]] | None = None) -> Route:
@@ -293,7 +294,11 @@ def test_refined_grid_covers_p_and_respects_finest_side() -> None:
     from proute.pipeline import plan
 
     p = plan(environment("comb").vertices.tolist(), seed=1)
-    options = {"resolution": p.env.diam / 10, "reach_levels": (1.0, 0.5), "grade_reflex": 0}
+    options: dict[str, Any] = {
+        "resolution": p.env.diam / 10,
+        "reach_levels": (1.0, 0.5),
+        "grade_reflex": 0,
+    }
     base = build_grid(p.env, p.route, refine=0, **options)
     grid = build_grid(p.env, p.route, refine=2, **options)
     h = grid.resolution

@@ -49,17 +49,16 @@ Defaults (issue 19)
     most polygons with a reflex vertex the route must hand over: near a reflex vertex
     the step's neighbourhood is seen whole from one sample only. The defaults are the
     graded grid of issue 8 (levels ``(1, 1/2, 1/4)``, ``grade_reflex = 2``,
-    ``refine = 2``) at ``h = diam / 40``: measured on the 68 shared simple polygons up to
-    44 vertices and the viewer's 3 examples, route of ``plan(seed=1)`` (bench/game.py,
-    table 0; numbers in the docs/maths.md game section), it makes ``v_conservative``
-    finite where the uniform grid did not, for a few times its seconds. Finer grids
-    (``diam / 60``) and more rounds cost more than they gained. :meth:`GameGrid.describe`
-    is what the plan document reports as ``speeds.game.grid``, and
-    :func:`grid_options` turns it back into these arguments (a stored plan's grid is
-    rebuilt as it was solved). Polygons with holes take the same defaults: a hole's
-    vertices are reflex vertices of P, so grading refines around holes too; the
-    whole-cell visibility argument below needs P simply connected and must be
-    strengthened for holes (cells around a hole) before the bound holds there.
+    ``refine = 2``) at ``h = diam / 40``. Measured on 46 shared simple polygons up to 44
+    vertices and the viewer's 3 examples, route of ``plan(seed=1)`` (bench/game.py,
+    table 1; docs/maths.md): ``v_conservative`` finite on 47 of 49 (uniform: 16), for
+    about 4 times the uniform grid's seconds (median 17 s) and 1.7 times its cells.
+    :meth:`GameGrid.describe` is what the plan document reports as
+    ``speeds.game.grid``, and :func:`grid_options` turns it back into these arguments
+    (so a stored plan's grid can be rebuilt as it was solved). Polygons with holes take
+    the same defaults: a hole's vertices are reflex vertices of P, so grading refines
+    around holes too; the whole-cell visibility argument below needs P simply connected
+    and must be strengthened for holes before the bound holds there.
 Intruder moves
     ``N_C(c)``: every cell meeting the component of ``(c + disc(R_I)) ∩ P`` that holds c.
     That set contains every point reachable from c along a path of length <= R_I inside P

@@ -11,6 +11,7 @@ from __future__ import annotations
 import inspect
 import json
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -26,7 +27,7 @@ from proute.pipeline import plan
 from tests.scenes import environment, shared_polygons
 
 #: Issue 8's uniform grid.
-UNIFORM = {"reach_levels": (1.0,), "grade_reflex": 0, "refine": 0}
+UNIFORM: dict[str, Any] = {"reach_levels": (1.0,), "grade_reflex": 0, "refine": 0}
 #: Small shared polygons where the uniform grid's bound is infinite and the default's is
 #: finite (bench/game.py, table 1; route of plan(seed=1)); a few seconds each.
 SMALL = ("cgal_vis2_test_simple_polygon_6", "cgal_vis2_test_simple_polygon_14")
@@ -150,8 +151,10 @@ def test_build_grid_refuses_bad_counts(field: str, bad: object) -> None:
     from proute.route import Route
 
     env = environment("square")
+    route = Route(np.array([[2.0, 2.0]]), np.zeros((0, 2), np.int64))
+    option: dict[str, Any] = {field: bad}
     with pytest.raises(InvalidOption) as caught:
-        build_grid(env, Route(np.array([[2.0, 2.0]]), np.zeros((0, 2), np.int64)), **{field: bad})
+        build_grid(env, route, **option)
     assert caught.value.details["field"] == field
 
 
