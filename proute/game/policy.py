@@ -437,7 +437,7 @@ class GamePolicy:
                 here = path[j]
             else:
                 here, travelled = path[-1], 0.0
-            move = replace(self.step(here, intruder), carried=travelled)
+            move = replace(self.step(here, self._decision_point(state, x_new)), carried=travelled)
             path = keep + self._walk(here, move.waypoints)
             wait = move.steps
         total = self.walk_length(path)
@@ -451,6 +451,23 @@ class GamePolicy:
             "intruder": [float(x_new[0]), float(x_new[1])],
         }
         return out, move
+
+    def _decision_point(self, state: dict[str, Any], x_new: FloatArray) -> Any:
+        """The intruder position a decision is taken on.
+
+        The certified game's state at a decision is (guard sample, intruder cell) at the
+        start of the period: the last observed position, before this simulator step's
+        move (``state["intruder"]``). The previous decision's witness is safe for every
+        cell the intruder can reach in one period, not in one period plus dt, so
+        deciding on the position after the move (dt later) can leave the safe set: at
+        the first decision the start sample is safe for the start cell only, and the
+        policy fell back from there on (measured, issue 19: LOS lost on the comb
+        example at 1.1 x v_conservative). The re-deciding policies (reactive, estimate)
+        answer the move they observe, as their games do.
+        """
+        if self.game == "conservative" and "intruder" in state:
+            return state["intruder"]
+        return x_new
 
     def _check_jump(self, previous: Any, x_new: FloatArray) -> None:
         """The intruder cannot have moved farther than ``v_I dt`` (geodesically): the
