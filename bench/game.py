@@ -14,7 +14,9 @@ the certified bound, their ratios, cells, samples, seconds; then, for comparison
 8's uniform grid ``UNIFORM`` on the first ``--uniform`` (30) of them. A summary says on how
 many polygons each grid certifies a finite speed, and the median and maximum seconds.
 Table 2: the simulator's intruders against the certified policy at factor x
-v_conservative (at 1.1 its claim: LOS 1.0, guaranteed; at 0.5 where LOS is lost), the
+v_conservative (at 1.1 its claim: LOS 1.0, guaranteed; at 0.5 where LOS is lost: the
+``safe`` column is the share of intruder cells with a safe guard start, and at 0 the
+policy refuses to start, NoFeasibleStart, as /track answers 409), the
 reactive policy at factor x v_reactive (not guaranteed), the estimate's policy at
 factor x v_estimate (how far the estimate can be trusted) and, for reference, Algorithm 4
 at factor x v', ``--steps`` steps, for every factor of ``--factors`` (default 1.1,0.5);

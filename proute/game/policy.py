@@ -1,6 +1,7 @@
 """The conservative game's guard policy as a tracking strategy (issue 8; SPEC.md 10).
 
-At a decision the guard, at sample g, snaps the intruder to its cell c and picks the
+At a decision the guard, at sample g, snaps the intruder's position at the period's
+start (the last observed one, :meth:`GamePolicy.advance`) to its cell c and picks the
 longest usable step level whose chain of sub-steps is safe (:func:`proute.game.solve.
 _stages`): sub-step by sub-step, the nearest sample g_j within ``r / K`` (tree distance,
 r = v_g T, T the decision period, K = ``grid.substeps``) along a path whose samples all

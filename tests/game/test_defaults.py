@@ -187,3 +187,23 @@ def test_time_limit_keeps_the_feasible_speed_found(monkeypatch: pytest.MonkeyPat
     assert math.isfinite(cut.v_conservative)
     assert cut.v_conservative >= full.v_conservative
     assert math.isinf(cut.v_reactive)  # never reached (the estimate is capped at the bound)
+
+
+def test_certified_policy_decides_on_the_position_at_the_period_start() -> None:
+    # the state at a decision is (guard sample, cell at the period's start): the start
+    # sample is safe for the start cell, not necessarily for the cell one dt later
+    # (deciding on that one made the comb example fall back and lose LOS at 1.1 x)
+    from proute.game import GamePolicy
+    from proute.route import Route
+
+    env = environment("rooms_corridor")
+    route = Route(np.array([[4.0, 2.0], [8.0, 2.0]]), np.array([[0, 1]]))
+    grid = build_grid(env, route, resolution=0.5)
+    result = game_speed(env, route, grid=grid)
+    policy = GamePolicy(grid, 1.1 * result.v_conservative, dt=0.05)
+    x0, x1 = [1.0, 1.0], [1.05, 1.0]
+    state = policy.initial_state(x0)
+    state, move = policy.advance(state, x1)
+    assert move is not None and move.cell == grid.locate(x0) and move.reason == "safe"
+    state, _ = policy.advance(state, [1.1, 1.0])
+    assert state["intruder"] == [1.1, 1.0]
