@@ -53,6 +53,11 @@ Defaults (issue 19)
     vertices and the viewer's 3 examples, route of ``plan(seed=1)`` (bench/game.py,
     table 1; docs/maths.md): ``v_conservative`` finite on 47 of 49 (uniform: 16), for
     about 4 times the uniform grid's seconds (median 17 s) and 1.7 times its cells.
+    On the polygons where it failed or hit the time limit, the candidates measured did
+    not pay for themselves: ``refine = 3`` made randsimple-40-1 finite (1.5 times the
+    seconds) but not randvon-40-1, and gave a looser time-limited bound on
+    cgal_vis2_test_simple_polygon_18; ``h = diam / 60`` and ``substeps = 2`` made none
+    of them finite, at up to 2.6 and 1.3 times the seconds.
     :meth:`GameGrid.describe` is what the plan document reports as
     ``speeds.game.grid``, and :func:`grid_options` turns it back into these arguments
     (so a stored plan's grid can be rebuilt as it was solved). Polygons with holes take
