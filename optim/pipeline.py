@@ -153,6 +153,7 @@ def plan_document(
     refine_time_limit_s: float | None = None,
     game: bool = False,
     game_resolution: float | None = None,
+    game_grid: Mapping[str, Any] | None = None,
     include: Sequence[str] = (),
     progress: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
@@ -178,6 +179,9 @@ def plan_document(
         The refiner's limit, capped by what is left of the budget; None: what is left.
     game, game_resolution
         Whether to solve the pursuit game on the final route (``speeds.game``), and h.
+    game_grid
+        Further :func:`proute.game.attach_game` grid options (``grade_reflex``,
+        ``refine``; None values: the library's defaults, issue 19).
     include
         ``"trees"`` keeps every stage's tree in the document.
     progress
@@ -242,7 +246,7 @@ def plan_document(
         from proute.game import attach_game
 
         report.on_step("game", report.progress)
-        result = attach_game(result, resolution=game_resolution)
+        result = attach_game(result, resolution=game_resolution, **(game_grid or {}))
     doc = finite(result.to_dict())
     if intruder_start is not None:
         report.on_step("guard_start", max(report.progress, 0.95))

@@ -200,9 +200,9 @@ def build_game_grid(document: dict[str, Any]) -> Any:
     """The pursuit game's grid of a stored plan (issue 8), as ``speeds.game`` was computed.
 
     Uses the document's polygon, route, ``intruder_speed`` (default 1.0) and
-    ``speeds.game.resolution``, read by :func:`proute.document.read_plan`; the other
-    discretisation options are the defaults of :func:`proute.game.build_grid` (the ones
-    :func:`proute.game.attach_game` used).
+    ``speeds.game.grid`` (the grid's options, :func:`proute.game.grid.grid_options`), read
+    by :func:`proute.document.read_plan`; a document from before ``speeds.game.grid`` gives
+    only ``speeds.game.resolution``, and its grid was then issue 8's uniform one.
 
     Raises
     ------
@@ -212,12 +212,24 @@ def build_game_grid(document: dict[str, Any]) -> Any:
     from proute.document import read_plan
     from proute.errors import InvalidState
     from proute.game import build_grid
+    from proute.game.grid import grid_options
 
     plan = read_plan(document)
     if plan.game_resolution is None:
         raise InvalidState("malformed plan document: no speeds.game (planned without the game)")
+    described = (document["speeds"]["game"] or {}).get("grid")
+    if described is None:
+        # planned before speeds.game.grid existed (issue 19): the grid was issue 8's
+        # uniform one at the document's resolution, whatever the defaults are now
+        described = {
+            "resolution": plan.game_resolution,
+            "reach_levels": (1.0,),
+            "grade_reflex": 0,
+            "refine": 0,
+        }
+    # issue 19: the grid the speeds were solved on, as the document describes it
     return build_grid(
-        plan.env, plan.route, resolution=plan.game_resolution, intruder_speed=plan.intruder_speed
+        plan.env, plan.route, intruder_speed=plan.intruder_speed, **grid_options(described)
     )
 
 

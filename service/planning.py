@@ -78,6 +78,7 @@ def pipeline_options(req: PlanRequest) -> dict[str, Any]:
         "refine_time_limit_s": req.refine.time_limit_s if refine_set else None,
         "game": req.game.enabled,
         "game_resolution": req.game.resolution,
+        "game_grid": req.game.model_dump(exclude={"enabled", "resolution"}),
         "include": req.include,
     }
 

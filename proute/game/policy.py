@@ -1,6 +1,7 @@
 """The conservative game's guard policy as a tracking strategy (issue 8; SPEC.md 10).
 
-At a decision the guard, at sample g, snaps the intruder to its cell c and picks the
+At a decision the guard, at sample g, snaps the intruder's position at the period's
+start (the last observed one, :meth:`GamePolicy.advance`) to its cell c and picks the
 longest usable step level whose chain of sub-steps is safe (:func:`proute.game.solve.
 _stages`): sub-step by sub-step, the nearest sample g_j within ``r / K`` (tree distance,
 r = v_g T, T the decision period, K = ``grid.substeps``) along a path whose samples all
@@ -437,7 +438,7 @@ class GamePolicy:
                 here = path[j]
             else:
                 here, travelled = path[-1], 0.0
-            move = replace(self.step(here, intruder), carried=travelled)
+            move = replace(self.step(here, self._decision_point(state, x_new)), carried=travelled)
             path = keep + self._walk(here, move.waypoints)
             wait = move.steps
         total = self.walk_length(path)
@@ -451,6 +452,23 @@ class GamePolicy:
             "intruder": [float(x_new[0]), float(x_new[1])],
         }
         return out, move
+
+    def _decision_point(self, state: dict[str, Any], x_new: FloatArray) -> Any:
+        """The intruder position a decision is taken on.
+
+        The certified game's state at a decision is (guard sample, intruder cell) at the
+        start of the period: the last observed position, before this simulator step's
+        move (``state["intruder"]``). The previous decision's witness is safe for every
+        cell the intruder can reach in one period, not in one period plus dt, so
+        deciding on the position after the move (dt later) can leave the safe set: at
+        the first decision the start sample is safe for the start cell only, and the
+        policy fell back from there on (measured, issue 19: LOS lost on the comb
+        example at 1.1 x v_conservative). The re-deciding policies (reactive, estimate)
+        answer the move they observe, as their games do.
+        """
+        if self.game == "conservative" and "intruder" in state:
+            return state["intruder"]
+        return x_new
 
     def _check_jump(self, previous: Any, x_new: FloatArray) -> None:
         """The intruder cannot have moved farther than ``v_I dt`` (geodesically): the

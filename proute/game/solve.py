@@ -87,7 +87,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -393,14 +393,20 @@ def _bisect(
     grid: GameGrid,
     game: Game,
     speeds: NDArray[np.float64],
-    lo: int,
+    search: _Search,
     tolerance: float,
     deadline: float,
     max_tests: int,
 ) -> _Search:
+    """Bisect ``speeds`` from ``search`` (its ``lo`` a known infeasible index, or -1).
+
+    ``search`` is updated in place, so that when the time limit interrupts the search
+    (``_Timeout``) the caller keeps the smallest feasible speed found so far (a valid
+    bound for the conservative game).
+    """
     comps = _game_components(grid, game)
     radii = speeds  # bisection over candidate speeds (the name is kept for the bracket)
-    search = _Search(lo, len(radii), None)
+    lo = search.lo
     start = _initial(grid, game)
 
     def test(k: int) -> bool:
@@ -458,6 +464,9 @@ class GameResult:
         The discretisation (:class:`~proute.game.grid.GameGrid`).
     rounds
         Kleene rounds over both searches.
+    grid
+        The grid the speeds were solved on (:meth:`~proute.game.grid.GameGrid.describe`):
+        the plan document's ``speeds.game.grid``.
     """
 
     v_estimate: float
@@ -476,14 +485,20 @@ class GameResult:
     intruder_reach: float
     intruder_speed: float
     rounds: int
+    grid: Mapping[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """``speeds.game`` of the plan document (API.md): unbounded speeds are null."""
+        """``speeds.game`` of the plan document (API.md): unbounded speeds are null.
+
+        ``grid`` says which grid the speeds were solved on (issue 19), so that a stored
+        plan's policy is rebuilt on it (:func:`~proute.game.grid.grid_options`).
+        """
         return {
             "v_estimate": _json_speed(self.v_estimate),
             "v_reactive": _json_speed(self.v_reactive),
             "v_conservative": _json_speed(self.v_conservative),
             "resolution": self.resolution,
+            "grid": dict(self.grid),
             "seconds": self.seconds,
         }
 
@@ -543,7 +558,8 @@ def game_speed(
         A prebuilt discretisation (then the discretisation arguments are ignored).
     **grid_options
         Further :func:`~proute.game.grid.build_grid` options (``substeps``,
-        ``reach_levels``, ``grade_reflex``, ``max_split``).
+        ``reach_levels``, ``grade_reflex``, ``refine``, ``max_split``; their defaults are
+        the graded grid of issue 19, :mod:`proute.game.grid`, Defaults).
 
     Returns
     -------
@@ -576,29 +592,32 @@ def game_speed(
     speeds_est = _speeds(grid, "estimate")  # the reactive game has the same candidates
     speeds_cons = _speeds(grid, "conservative")
     status = "ok"
-    rounds = 0
     est = _Search(-1, len(speeds_est), None)
     rea = _Search(-1, len(speeds_est), None)
     cons = _Search(-1, len(speeds_cons), None)
+    # One uniform step: conservative-safe implies reactive- and estimate-safe (module
+    # docstring), so the cheap games run first and their infeasible speeds start the
+    # certified search. Otherwise (the graded default) nothing carries over, and the
+    # certified search runs first: it is the one a policy and a 409 depend on, so a
+    # time limit should cut the others.
+    uniform = len(grid.step_fractions) == 1 and grid.substeps == 1
     try:
-        est = _bisect(grid, "estimate", speeds_est, -1, tolerance, deadline, max_tests)
-        rounds += est.rounds
+        if conservative and not uniform:
+            _bisect(grid, "conservative", speeds_cons, cons, tolerance, deadline, max_tests)
+        _bisect(grid, "estimate", speeds_est, est, tolerance, deadline, max_tests)
         if reactive:
             # reactive-safe implies estimate-safe: the estimate's infeasible speeds are
             # infeasible here too
-            rea = _bisect(grid, "reactive", speeds_est, est.lo, tolerance, deadline, max_tests)
-            rounds += rea.rounds
-        if conservative:
-            # one uniform step: conservative-safe implies reactive- and estimate-safe
-            # (module docstring), so their infeasible speeds are infeasible here too
-            lo = -1
+            rea.lo = est.lo
+            _bisect(grid, "reactive", speeds_est, rea, tolerance, deadline, max_tests)
+        if conservative and uniform:
             floor = rea.lo if reactive else est.lo
-            if len(grid.step_fractions) == 1 and grid.substeps == 1 and floor >= 0:
-                lo = int(np.searchsorted(speeds_cons, speeds_est[floor], side="right")) - 1
-            cons = _bisect(grid, "conservative", speeds_cons, lo, tolerance, deadline, max_tests)
-            rounds += cons.rounds
+            if floor >= 0:
+                cons.lo = int(np.searchsorted(speeds_cons, speeds_est[floor], side="right")) - 1
+            _bisect(grid, "conservative", speeds_cons, cons, tolerance, deadline, max_tests)
     except _Timeout:
         status = "time_limit"
+    rounds = est.rounds + rea.rounds + cons.rounds
     tau = grid.tau
     v_est = _speed(speeds_est, est.hi)
     v_rea = _speed(speeds_est, rea.hi) if reactive else math.nan
@@ -629,6 +648,7 @@ def game_speed(
         intruder_reach=grid.intruder_reach,
         intruder_speed=grid.intruder_speed,
         rounds=rounds,
+        grid=grid.describe(),
     )
 
 
@@ -692,10 +712,23 @@ def game_convergence(
     )
 
 
-def attach_game(plan: Any, *, resolution: float | None = None, **options: Any) -> Any:
+def attach_game(
+    plan: Any,
+    *,
+    resolution: float | None = None,
+    grade_reflex: int | None = None,
+    refine: int | None = None,
+    **options: Any,
+) -> Any:
     """A copy of ``plan`` whose ``extras["game"]`` is :meth:`GameResult.to_dict`.
 
-    :meth:`proute.pipeline.Plan.to_dict` reports it as ``speeds.game`` (API.md).
+    :meth:`proute.pipeline.Plan.to_dict` reports it as ``speeds.game`` (API.md), with
+    ``speeds.game.grid`` saying which grid was used. The keyword names are those of the
+    service's ``GameOptions`` (``service/schemas.py``), so that
+    ``attach_game(plan, **req.game.model_dump(exclude={"enabled"}))`` passes a request's
+    options through; None means the :func:`~proute.game.grid.build_grid` default (the
+    graded grid of issue 19, which certifies a finite speed where the uniform one does
+    not: :mod:`proute.game.grid`, Defaults).
 
     Parameters
     ----------
@@ -703,8 +736,13 @@ def attach_game(plan: Any, *, resolution: float | None = None, **options: Any) -
         A :class:`proute.pipeline.Plan`.
     resolution
         h (default ``diam / 40``).
+    grade_reflex
+        Grading toward reflex vertices (default
+        :data:`~proute.game.grid.DEFAULT_GRADE_REFLEX`).
+    refine
+        Rounds of adaptive refinement (default :data:`~proute.game.grid.DEFAULT_REFINE`).
     **options
-        Passed to :func:`game_speed`.
+        Passed to :func:`game_speed` (and on to :func:`~proute.game.grid.build_grid`).
 
     Returns
     -------
@@ -715,6 +753,8 @@ def attach_game(plan: Any, *, resolution: float | None = None, **options: Any) -
         plan.route,
         intruder_speed=plan.intruder_speed,
         resolution=resolution,
+        grade_reflex=grade_reflex,
+        refine=refine,
         **options,
     )
     extras: Mapping[str, Any] = {**plan.extras, "game": result.to_dict()}

@@ -4,6 +4,8 @@ Moved from tests/test_game.py unchanged (issue 14: tests mirror the packages).""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -35,8 +37,13 @@ def test_refined_grid_covers_p_and_respects_finest_side() -> None:
     from proute.pipeline import plan
 
     p = plan(environment("comb").vertices.tolist(), seed=1)
-    base = build_grid(p.env, p.route, resolution=p.env.diam / 10, reach_levels=(1.0, 0.5))
-    grid = build_grid(p.env, p.route, resolution=p.env.diam / 10, reach_levels=(1.0, 0.5), refine=2)
+    options: dict[str, Any] = {
+        "resolution": p.env.diam / 10,
+        "reach_levels": (1.0, 0.5),
+        "grade_reflex": 0,
+    }
+    base = build_grid(p.env, p.route, refine=0, **options)
+    grid = build_grid(p.env, p.route, refine=2, **options)
     h = grid.resolution
     assert grid.sides.min() >= h / 2**3 * (1 - 1e-9)
     assert grid.n_cells >= base.n_cells

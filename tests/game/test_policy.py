@@ -11,7 +11,7 @@ import pytest
 
 from proute import Environment
 from proute.game import GamePolicy, attach_game, build_grid, game_speed
-from tests.game import _route
+from tests.game import UNIFORM, _route
 from tests.scenes import environment
 
 
@@ -116,7 +116,7 @@ def test_graded_multi_step_game_policy_keeps_sight() -> None:
     # still a sound bound, checked by running its policy against a wall-hugging intruder
     env = environment("rooms_corridor")
     route = _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]])
-    grid = build_grid(env, route, resolution=0.5, reach_levels=(1.0, 0.5), grade_reflex=1)
+    grid = build_grid(env, route, resolution=0.5, reach_levels=(1.0, 0.5), grade_reflex=1, refine=0)
     assert len(grid.step_fractions) > 1
     result = game_speed(env, route, grid=grid)
     assert math.isfinite(result.v_conservative)
@@ -152,7 +152,7 @@ def test_substeps_policy_keeps_sight_and_walks_in_substeps() -> None:
     # decision moves at most r / K along the sample tree.
     env = environment("rooms_corridor")
     route = _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]])
-    grid = build_grid(env, route, resolution=0.25, substeps=4)
+    grid = build_grid(env, route, resolution=0.25, substeps=4, **UNIFORM)
     assert grid.sub_sees.shape[:2] == (1, 4)
     assert grid.sub_reach[0][-1] is grid.level_reach[0]
     # the first sub-step's neighbourhoods are inside the last one's
@@ -160,7 +160,7 @@ def test_substeps_policy_keeps_sight_and_walks_in_substeps() -> None:
     assert ((first > 0).astype(np.int8) - (last > 0).astype(np.int8)).max() <= 0
     result = game_speed(env, route, grid=grid)
     assert math.isfinite(result.v_conservative)
-    plain = game_speed(env, route, resolution=0.25)
+    plain = game_speed(env, route, resolution=0.25, **UNIFORM)
     assert result.v_conservative < plain.v_conservative  # measured: 2.75 vs 4.00
     policy = GamePolicy(grid, 1.1 * result.v_conservative, dt=0.05)
     assert policy.guaranteed

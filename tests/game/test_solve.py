@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from proute import Environment
 from proute.game import attach_game, build_grid, game_speed, safe_set
 from tests import strategies
-from tests.game import _route
+from tests.game import UNIFORM, _route
 from tests.scenes import environment
 
 
@@ -46,12 +46,13 @@ def test_corridor_between_rooms_close_to_hand_value() -> None:
     # 2 b + 4 (around both door corners, along the wall y = 2.5, seen by every route point
     # on the way) while the guard must run 4: v_game = sup 4 / (4 + 2 b) = v_I = 1.
     env = environment("rooms_corridor")
-    result = game_speed(env, _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]]))
+    result = game_speed(env, _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]]), **UNIFORM)
     assert 0.8 <= result.v_estimate <= 1.15
     assert result.v_conservative >= result.v_estimate
     assert math.isfinite(result.v_conservative)
     doc = result.to_dict()
-    assert set(doc) == {"v_estimate", "v_reactive", "v_conservative", "resolution", "seconds"}
+    keys = {"v_estimate", "v_reactive", "v_conservative", "resolution", "grid", "seconds"}
+    assert set(doc) == keys
     assert result.v_estimate <= result.v_reactive <= result.v_conservative
 
 
@@ -69,7 +70,8 @@ def test_faster_guard_keeps_every_safe_state(game: str) -> None:
 
 def test_conservative_safe_set_inside_estimate_safe_set() -> None:
     env = environment("rooms_corridor")
-    grid = build_grid(env, _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]]), resolution=0.5)
+    route = _route([[4.0, 2.0], [8.0, 2.0]], [[0, 1]])
+    grid = build_grid(env, route, resolution=0.5, **UNIFORM)
     for v in (0.5, 2.0, 8.0):
         cons = safe_set(grid, "conservative", v).safe
         rea = safe_set(grid, "reactive", v).safe
@@ -94,7 +96,8 @@ def test_conservative_at_least_estimate(case) -> None:
     vertices, ends = case
     env = Environment(vertices)
     assume(env.segment_in_polygon(ends[0], ends[1]))
-    result = game_speed(env, _route(ends, [[0, 1]]), resolution=env.diam / 12, time_limit_s=20)
+    route = _route(ends, [[0, 1]])
+    result = game_speed(env, route, resolution=env.diam / 12, time_limit_s=20, **UNIFORM)
     assert result.v_conservative >= result.v_reactive >= result.v_estimate
 
 
