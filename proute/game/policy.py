@@ -189,13 +189,15 @@ class GamePolicy:
                 if self.radii[k] == self.radii[k]
             }
             # per level: W_0 .. W_K of the fixed point (the chains the decisions follow)
+            comps = self._comps
+            assert comps is not None  # the conservative game's path moves need them
             self._chains = _stages(
-                grid, self.fixed_point.safe, _plans(grid, self._comps, self.radii), reaches
+                grid, self.fixed_point.safe, _plans(grid, comps, self.radii), reaches
             )
         self._tree_edges = {(int(a), int(b)) for a, b in grid.sample_edges} | {
             (int(b), int(a)) for a, b in grid.sample_edges
         }
-        self._key = {
+        self._key: dict[str, Any] = {
             "guard_speed": self.guard_speed,
             "dt": self.dt,
             "samples": grid.n_samples,
@@ -290,9 +292,11 @@ class GamePolicy:
         grid = self.grid
         radius = float(self.radii[k]) / grid.substeps * (1 + 1e-12) + grid.env.eps
         chain = self._chains[lv]
+        comps = self._comps
+        assert comps is not None  # only the conservative game walks chains
         here, out = g, []
         for j in range(grid.substeps):
-            label = self._comps[lv][j].label[:, c]
+            label = comps[lv][j].label[:, c]
             if label[here] < 0:
                 return None
             dist = grid.distances[here]
