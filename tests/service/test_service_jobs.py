@@ -47,7 +47,9 @@ MEDIUM: dict[str, Any] = {
 LONG: dict[str, Any] = {
     **MEDIUM,
     "polygon": comb(16),
-    "game": {"enabled": True, "resolution": 0.278},
+    # grade_reflex and refine 0: issue 19's graded default grid made this job 65 s
+    # (measured idle), the ungraded one 19 s
+    "game": {"enabled": True, "resolution": 0.278, "grade_reflex": 0, "refine": 0},
     "time_limit_s": 300,
 }
 SECRET = "s3cret-shared-by-every-replica"
