@@ -212,7 +212,7 @@ def build_game_grid(document: dict[str, Any]) -> Any:
     from proute.document import read_plan
     from proute.errors import InvalidState
     from proute.game import build_grid
-    from proute.game.grid import grid_options
+    from proute.game.grid import UNIFORM_GRID, grid_options
 
     plan = read_plan(document)
     if plan.game_resolution is None:
@@ -221,12 +221,7 @@ def build_game_grid(document: dict[str, Any]) -> Any:
     if described is None:
         # planned before speeds.game.grid existed (issue 19): the grid was issue 8's
         # uniform one at the document's resolution, whatever the defaults are now
-        described = {
-            "resolution": plan.game_resolution,
-            "reach_levels": (1.0,),
-            "grade_reflex": 0,
-            "refine": 0,
-        }
+        described = {"resolution": plan.game_resolution, **UNIFORM_GRID}
     # issue 19: the grid the speeds were solved on, as the document describes it
     return build_grid(
         plan.env, plan.route, intruder_speed=plan.intruder_speed, **grid_options(described)

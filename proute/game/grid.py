@@ -110,6 +110,7 @@ __all__ = [
     "DEFAULT_GRADE_REFLEX",
     "DEFAULT_REACH_LEVELS",
     "DEFAULT_REFINE",
+    "UNIFORM_GRID",
     "GameGrid",
     "PointSites",
     "build_grid",
@@ -133,6 +134,9 @@ _DUST = 1e-9
 DEFAULT_REACH_LEVELS: tuple[float, ...] = (1.0, 0.5, 0.25)
 DEFAULT_GRADE_REFLEX = 2
 DEFAULT_REFINE = 2
+#: Issue 8's uniform grid (the default before issue 19): one step level, no grading, no
+#: refinement. Documents without ``speeds.game.grid`` were solved on it.
+UNIFORM_GRID: dict[str, Any] = {"reach_levels": (1.0,), "grade_reflex": 0, "refine": 0}
 #: The :func:`build_grid` arguments :meth:`GameGrid.describe` reports (with ``cells``
 #: and ``samples``); :func:`grid_options` keeps only these.
 _OPTION_KEYS = (
