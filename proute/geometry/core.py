@@ -161,6 +161,14 @@ class Boundary:
             np.asarray(origin, dtype=float), np.asarray(direction, dtype=float), stop_side
         )
 
+    def ray_exits(
+        self, origins: Any, directions: Any, stop_sides: Any
+    ) -> list[tuple[FloatArray, float] | None]:
+        """:meth:`ray_exit` of every ray ``(origins[i], directions[i], stop_sides[i])``,
+        in one compiled pass (:meth:`predicates.RayShooter.shoot_many`; the cuts, issue 15).
+        """
+        return self._ray_shooter.shoot_many(origins, directions, stop_sides)
+
     @cached_property
     def _ray_shooter(self) -> predicates.RayShooter:
         """The compiled :func:`predicates.ray_exit` with this polygon's edges (issue 15)."""

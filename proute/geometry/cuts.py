@@ -104,66 +104,101 @@ def compute_cuts(boundary: Boundary) -> CutSet:
     The :class:`CutSet`: cuts in (vertex, kind) order, pockets trimmed by
     :func:`chain_core`, and each pocket's :func:`chain_closure`.
     """
-    # the rays first (RayShooter), then every cut's chain, trimmed chain, closure and
-    # ring in one compiled pass (_cut_chains_kernel, the same operations as
-    # chain_core, chain_closure and make_pocket, which stay for a cut it cannot
-    # decide exactly): per-cut Python was most of the cuts' time (issue 15)
-    rays: list[tuple[int, CutKind, FloatArray, FloatArray, float]] = []
-    for k in boundary.reflex_vertices:
-        v = boundary.vertices[k]
-        u = boundary.vertices[k - 1]
-        w = boundary.vertices[(k + 1) % boundary.n]
-        for kind, direction in (("forward", v - u), ("backward", v - w)):
-            # the pocket lies left of v -> h for forward cuts, right for backward
-            hit = boundary.ray_exit(v, direction, 1 if kind == "forward" else -1)
-            if hit is None:  # a reflex vertex always has interior ahead of both edges
-                raise RuntimeError(f"cut ray of reflex vertex {k} ({kind}) leaves P at once")
-            rays.append((k, kind, v, hit[0], hit[1]))  # type: ignore[arg-type]
-    if not rays:
+    # the rays first (RayShooter.shoot_many, one compiled pass), then every cut's chain,
+    # trimmed chain, closure and ring in one compiled pass (_cut_chains_kernel, the same
+    # operations as chain_core, chain_closure and make_pocket, which stay for a cut it
+    # cannot decide exactly): per-cut Python was most of the cuts' time (issue 15)
+    reflex = np.asarray(boundary.reflex_vertices, dtype=np.int64)
+    if reflex.size == 0:
         return CutSet((), ())
+    verts = boundary.vertices
+    v = verts[reflex]
+    # per reflex vertex: forward (extends (u, v), pocket left of v -> h), then backward
+    # (extends (w, v), pocket right)
+    origins = np.repeat(v, 2, axis=0)
+    directions = np.empty_like(origins)
+    directions[0::2] = v - verts[reflex - 1]
+    directions[1::2] = v - verts[(reflex + 1) % boundary.n]
+    ks = np.repeat(reflex, 2)
+    forward = np.tile(np.array([True, False]), reflex.size)
+    hits = boundary.ray_exits(origins, directions, np.where(forward, 1, -1))
+    for i, hit in enumerate(hits):
+        if hit is None:  # a reflex vertex always has interior ahead of both edges
+            name = "forward" if forward[i] else "backward"
+            raise RuntimeError(f"cut ray of reflex vertex {ks[i]} ({name}) leaves P at once")
+    points = np.array([hit[0] for hit in hits])  # type: ignore[index]
+    wheres = np.array([hit[1] for hit in hits])  # type: ignore[index]
     core, closure, ring_start, rings, ok = _cut_chains_kernel(
         boundary.cumulative,
         boundary.vertices,
         boundary.edge_lengths,
         boundary.perimeter,
         boundary.eps,
-        np.array([r[0] for r in rays], dtype=np.int64),
-        np.array([r[1] == "forward" for r in rays]),
-        np.array([r[3] for r in rays]),
-        np.array([r[4] for r in rays]),
+        ks,
+        forward,
+        points,
+        wheres,
     )
+    # one (c, 2, 2) array of segments [v, h] (and one of chords) whose rows the cuts
+    # hold: read-only views instead of two np.vstack per cut
+    segments = np.stack([origins, points], axis=1)
+    chords = segments.copy()
+    for array in (segments, chords, rings):
+        array.setflags(write=False)
     out: list[Cut] = []
     chains: list[tuple[float, float]] = []
-    for i, (k, kind, v, point, where) in enumerate(rays):
+    bounds = ring_start.tolist()
+    for i, (k, is_forward, where) in enumerate(
+        zip(ks.tolist(), forward.tolist(), wheres.tolist(), strict=True)
+    ):
+        kind: CutKind = "forward" if is_forward else "backward"
         if ok[i]:
             chains.append((float(closure[i, 0]), float(closure[i, 1])))
-            pocket = Pocket(
+            pocket = _frozen(
+                Pocket,
                 start=float(core[i, 0]),
                 end=float(core[i, 1]),
-                chord=np.vstack([v, point]),
-                ring=rings[ring_start[i] : ring_start[i + 1]].copy(),
+                chord=chords[i],
+                ring=rings[bounds[i] : bounds[i + 1]],
             )
         else:
-            s_v = float(boundary.cumulative[k])
-            s_h = boundary.arc_position(where)
-            # forward: pocket holds u, chain from h CCW to v; backward: holds w,
-            # chain from v CCW to h
-            chain = (s_h, s_v) if kind == "forward" else (s_v, s_h)
-            trimmed = chain_core(boundary, *chain, [v, point])
-            side = 1 if kind == "forward" else -1
-            chains.append(chain_closure(boundary, *trimmed, [v, point], side))
-            pocket = boundary.make_pocket(*trimmed, [v, point])
+            pocket, chain = _pocket_by_methods(boundary, k, kind, where, segments[i])
+            chains.append(chain)
         out.append(
-            Cut(
-                index=len(out),
-                vertex=k,
-                kind=kind,
-                segment=np.vstack([v, point]),
-                hit=where,
-                pocket=pocket,
+            _frozen(
+                Cut, index=i, vertex=k, kind=kind, segment=segments[i], hit=where, pocket=pocket
             )
         )
     return CutSet(tuple(out), tuple(chains))
+
+
+def _frozen(cls: type[Any], **fields: Any) -> Any:
+    """An instance of the frozen dataclass ``cls`` with ``fields``, without its __init__.
+
+    Its generated __init__ sets each field through ``object.__setattr__`` (~2 us for a
+    :class:`Cut`); a thousand cuts and pockets made that a few ms of the cuts (issue
+    15). The instance is the same: ``fields`` must be exactly the class's fields.
+    """
+    instance = object.__new__(cls)
+    object.__setattr__(instance, "__dict__", fields)
+    return instance
+
+
+def _pocket_by_methods(
+    boundary: Boundary, k: int, kind: CutKind, where: float, segment: FloatArray
+) -> tuple[Pocket, tuple[float, float]]:
+    """(pocket, chain closure) of one cut by chain_core, chain_closure and make_pocket:
+    for the cuts :func:`_cut_chains_kernel` cannot decide exactly."""
+    v, point = segment
+    s_v = float(boundary.cumulative[k])
+    s_h = boundary.arc_position(where)
+    # forward: pocket holds u, chain from h CCW to v; backward: holds w, chain from v
+    # CCW to h
+    chain = (s_h, s_v) if kind == "forward" else (s_v, s_h)
+    trimmed = chain_core(boundary, *chain, [v, point])
+    side = 1 if kind == "forward" else -1
+    closure = chain_closure(boundary, *trimmed, [v, point], side)
+    return boundary.make_pocket(*trimmed, [v, point]), closure
 
 
 def essential_cuts(boundary: Boundary, cut_set: CutSet) -> tuple[Cut, ...]:
@@ -274,9 +309,11 @@ def chain_closure(
         return abs(float(d[0] * rel[1] - d[1] * rel[0])) <= boundary.eps * norm
 
     def walk(s: float, step: int) -> float:
-        # the vertex nearest to s along the boundary (compiled: np.argmin of
-        # |(cumulative - s + half) % perimeter - half|, the same operations)
-        k, gap = _nearest_vertex_kernel(boundary.cumulative, float(s), boundary.perimeter)
+        # the vertex nearest to s along the boundary where it is within eps (compiled:
+        # np.argmin of |(cumulative - s + half) % perimeter - half|, the same operations)
+        k, gap = _vertex_within_kernel(
+            boundary.cumulative, float(s), boundary.perimeter, boundary.eps
+        )
         if gap > boundary.eps:
             return s  # inside an edge: no wall starts here
         for _ in range(boundary.n):
@@ -369,6 +406,50 @@ def _nearest_vertex_kernel(cumulative, s, perimeter):  # type: ignore[no-untyped
 
 
 @njit
+def _vertex_within_kernel(cumulative, s, perimeter, eps):  # type: ignore[no-untyped-def]
+    """:func:`_nearest_vertex_kernel`'s answer where its gap is at most eps; else a gap > eps.
+
+    That is all chain_closure's walk asks (a gap above eps: s lies inside an edge), and
+    only the vertices within a few eps of s along the boundary can have a gap that small:
+    a bisection finds them, and the same expression ranks them (lowest index on a
+    tie), in O(log n) instead of O(n) per cut (issue 15). The window 4 eps +
+    1e-12 perimeter exceeds eps by far more than the gap's rounding.
+    """
+    n = cumulative.shape[0] - 1
+    if not (0.0 <= s < perimeter):
+        return _nearest_vertex_kernel(cumulative, s, perimeter)
+    window = 4.0 * eps + 1e-12 * perimeter
+    lo = 0
+    hi = n
+    while lo < hi:  # first vertex with cumulative >= s (n: none)
+        mid = (lo + hi) // 2
+        if cumulative[mid] >= s:
+            hi = mid
+        else:
+            lo = mid + 1
+    half = 0.5 * perimeter
+    best = -1
+    best_gap = np.inf
+    for step in (1, -1):
+        j = lo if step == 1 else lo - 1
+        for _ in range(n):
+            k = j % n
+            ahead = cumulative[k] - s if step == 1 else s - cumulative[k]
+            if ahead < 0.0:
+                ahead += perimeter  # wrapped through vertex 0
+            if ahead > window:
+                break
+            gap = abs((cumulative[k] - s + half) % perimeter - half)
+            if gap < best_gap or (gap == best_gap and k < best):
+                best = k
+                best_gap = gap
+            j += step
+    if best < 0:
+        return lo % n, np.inf
+    return best, best_gap
+
+
+@njit
 def _on_line_runs(vertices, inner, x0, y0, d0, d1, tol):  # type: ignore[no-untyped-def]
     """(lo, hi): inner[:lo] and inner[hi:] are the runs of vertices on the line through
     (x0, y0) along d, ``|cross2(d, v - (x0, y0))| <= tol`` (chain_core)."""
@@ -393,7 +474,7 @@ def _walk_kernel(cumulative, vertices, perimeter, eps, s, step, side, c0x, c0y, 
     """chain_closure's ``walk`` (ok False when a dot product's sign is
     within rounding of 0: the numpy form decides then)."""
     n = vertices.shape[0]
-    k, gap = _nearest_vertex_kernel(cumulative, s, perimeter)
+    k, gap = _vertex_within_kernel(cumulative, s, perimeter, eps)
     if gap > eps:
         return s, True
     for _ in range(n):

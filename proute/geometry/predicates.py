@@ -18,8 +18,13 @@ owns the arrays and wraps the kernels.
 from __future__ import annotations
 
 import math
+from functools import cache
 
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 from proute.jit import njit
@@ -349,6 +354,9 @@ class RayShooter:
         col = np.ascontiguousarray
         scale = float(np.abs(self.starts).max()) if len(self.starts) else 0.0
         self._rel = np.empty_like(self.starts)
+        slab_start, slab_edges, slab_y0, slab_h = _build_slabs(
+            col(self.starts[:, 1]), col(self.ends[:, 1])
+        )
         self._edges = (
             col(self.starts[:, 0]),
             col(self.starts[:, 1]),
@@ -359,6 +367,10 @@ class RayShooter:
             col(e_len),
             self.eps,
             scale,
+            slab_y0,
+            slab_h,
+            slab_start,
+            slab_edges,
         )
 
     def shoot(
@@ -408,6 +420,205 @@ class RayShooter:
             )
         return origin + knot * total * u, float(where)
 
+    def shoot_many(
+        self, origins: FloatArray, directions: FloatArray, stop_sides: NDArray[np.int64]
+    ) -> list[tuple[FloatArray, float] | None]:
+        """:meth:`shoot` of every ray ``(origins[i], directions[i], stop_sides[i])``.
+
+        One compiled pass over the rays (:func:`_shoot_many_kernel`) instead of one Python
+        call each (issue 15: at 40 vertices the calls were 10x the ray-shot floor). The
+        two dot products that :meth:`shoot` leaves to numpy's BLAS are computed in the
+        kernel with the fused multiply-adds this machine's BLAS uses
+        (:func:`blas_dots_reproduced` checks that once per process; where it fails every
+        ray goes through :meth:`shoot`), and a ray the kernel cannot decide exactly goes
+        through :meth:`shoot` too: so every answer is :meth:`shoot`'s, bit for bit.
+        """
+        origins = np.asarray(origins, dtype=float).reshape(-1, 2)
+        directions = np.asarray(directions, dtype=float).reshape(-1, 2)
+        sides = np.asarray(stop_sides, dtype=np.int64).reshape(-1)
+        if not blas_dots_reproduced():
+            return [
+                self.shoot(o, d, int(s)) for o, d, s in zip(origins, directions, sides, strict=True)
+            ]
+        # shoot's elementwise numpy operations, on every ray at once (the same values)
+        u = directions / np.hypot(directions[:, 0], directions[:, 1])[:, None]
+        total = 2.0 * self.reach
+        far = origins + total * u
+        codes, knots, wheres = _shoot_many_kernel(
+            np.ascontiguousarray(origins),
+            np.ascontiguousarray(u),
+            np.ascontiguousarray(far),
+            sides,
+            total,
+            self._edges,
+        )
+        points = origins + (knots * total)[:, None] * u
+        out: list[tuple[FloatArray, float] | None] = []
+        for i, code in enumerate(codes.tolist()):
+            if code == _ENDS:
+                out.append((points[i], float(wheres[i])))
+            elif code == _LEAVES:
+                out.append(None)
+            else:
+                out.append(self.shoot(origins[i], directions[i], int(sides[i])))
+        return out
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]
+    """``a * b + c`` with one rounding (LLVM's ``llvm.fma.f64``; numba has no fma)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        double = ir.DoubleType()
+        fnty = ir.FunctionType(double, [double, double, double])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.fma.f64")
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@njit
+def _blas_forms(rel, d):  # type: ignore[no-untyped-def]
+    """(``rel @ d`` (m,), ``d @ d``) as :func:`_shoot_many_kernel` computes them."""
+    out = np.empty(rel.shape[0])
+    for k in range(rel.shape[0]):
+        out[k] = _fma(rel[k, 0], d[0], rel[k, 1] * d[1])
+    return out, _fma(d[1], d[1], d[0] * d[0])
+
+
+@cache
+def blas_dots_reproduced() -> bool:
+    """Whether :func:`_shoot_many_kernel`'s two dot products equal numpy's, bit for bit.
+
+    :meth:`RayShooter.shoot` computes ``(starts - origin) @ d`` and ``d @ d`` with numpy,
+    i.e. with BLAS (dgemv, ddot), whose kernels use fused multiply-adds in an order a
+    compiled loop cannot know; measured here (OpenBLAS 0.3.31, x86-64 with AVX-512):
+    ``fma(r0, d0, r1 * d1)`` and ``fma(d1, d1, d0 * d0)``, on every one of 6357 and 20000
+    random cases. This checks those forms once per process on seeded random data of
+    every size from 1 to 70 rows and a few larger ones, magnitudes 1e-3 to 1e3; any
+    difference and :meth:`RayShooter.shoot_many` shoots through :meth:`shoot` instead.
+    """
+    rng = np.random.default_rng(15)
+    for m in [*range(1, 71), 127, 500, 1001, 2048]:
+        rel = rng.normal(size=(m, 2)) * 10.0 ** rng.uniform(-3.0, 3.0, size=(m, 1))
+        d = rng.normal(size=2) * 10.0 ** rng.uniform(-3.0, 3.0, size=2)
+        t_v, length2 = _blas_forms(rel, d)
+        if not (np.array_equal(t_v, rel @ d) and length2 == float(d @ d)):
+            return False
+    return True
+
+
+@njit
+def _shoot_many_kernel(origins, u, far, stop_sides, total, edges):  # type: ignore[no-untyped-def]
+    """:meth:`RayShooter.shoot`'s kernel part for every ray: (codes, knots, wheres).
+
+    Code ``_AMBIGUOUS`` also where shoot would call the numpy form at once (a zero or
+    non-finite far end). ``edges``: RayShooter's edge data (_ray_exit_kernel's last
+    arguments).
+    """
+    sx, sy, eps = edges[0], edges[1], edges[7]
+    r = origins.shape[0]
+    n = sx.shape[0]
+    codes = np.empty(r, np.int64)
+    knots = np.zeros(r)
+    wheres = np.zeros(r)
+    t_v = np.empty(n)
+    for i in range(r):
+        ax = origins[i, 0]
+        ay = origins[i, 1]
+        bx = far[i, 0]
+        by = far[i, 1]
+        dx = bx - ax
+        dy = by - ay
+        length2 = _fma(dy, dy, dx * dx)
+        if not length2 > eps * eps or not (math.isfinite(bx) and math.isfinite(by)):
+            codes[i] = _AMBIGUOUS
+            continue
+        length = math.sqrt(length2)
+        for k in range(n):
+            t_v[k] = _fma(sx[k] - ax, dx, (sy[k] - ay) * dy) / length2
+        code, knot, where = _ray_exit_kernel(
+            ax,
+            ay,
+            u[i, 0],
+            u[i, 1],
+            bx,
+            by,
+            dx,
+            dy,
+            length,
+            eps / length,
+            total,
+            eps / total,
+            t_v,
+            stop_sides[i],
+            *edges,
+        )
+        codes[i] = code
+        knots[i] = knot
+        wheres[i] = where
+    return codes, knots, wheres
+
+
+@njit
+def _slab_of(y, y0, h, count):  # type: ignore[no-untyped-def]
+    """The slab of height y: floor((y - y0) / h) clamped to [0, count) (monotone in y)."""
+    s = math.floor((y - y0) / h)
+    if not s >= 0.0:
+        return 0
+    if s > count - 1:
+        return count - 1
+    return int(s)
+
+
+@njit
+def _build_slabs(sy, qy):  # type: ignore[no-untyped-def]
+    """Horizontal slabs of P with the non-horizontal edges whose y-range meets each.
+
+    Returns (start (B + 1,), edges, y0, h): slab b's edges are ``edges[start[b]:start[b
+    + 1]]`` in increasing order. An edge that straddles a probe's height y (the crossing
+    number's test ``(sy > y) != (qy > y)``) has min(sy, qy) <= y <= max(sy, qy), so, as
+    :func:`_slab_of` is monotone, it is listed in y's slab: the crossing number over the
+    slab's edges is the one over all edges (the same tests; the others never straddle).
+    B starts at n and halves while the lists would hold more than 32 n + 1024 entries.
+    """
+    n = sy.shape[0]
+    y0 = np.inf
+    y1 = -np.inf
+    for k in range(n):
+        y0 = min(y0, sy[k])
+        y1 = max(y1, sy[k])
+    count = max(n, 1)
+    while True:
+        h = (y1 - y0) / count
+        if not (h > 0.0 and math.isfinite(h)):
+            count = 1
+            h = 1.0
+        sizes = np.zeros(count + 1, np.int64)
+        for k in range(n):
+            if sy[k] == qy[k]:
+                continue  # a horizontal edge never straddles
+            b0 = _slab_of(min(sy[k], qy[k]), y0, h, count)
+            b1 = _slab_of(max(sy[k], qy[k]), y0, h, count)
+            for b in range(b0, b1 + 1):
+                sizes[b + 1] += 1
+        if count == 1 or sizes.sum() <= 32 * n + 1024:
+            break
+        count = max(count // 2, 1)
+    start = np.cumsum(sizes)
+    fill = start[:-1].copy()
+    edges = np.empty(start[count], np.int64)
+    for k in range(n):
+        if sy[k] == qy[k]:
+            continue
+        b0 = _slab_of(min(sy[k], qy[k]), y0, h, count)
+        b1 = _slab_of(max(sy[k], qy[k]), y0, h, count)
+        for b in range(b0, b1 + 1):
+            edges[fill[b]] = k
+            fill[b] += 1
+    return start, edges, y0, h
+
 
 @njit
 def _subtract_point(points, x, y, out):  # type: ignore[no-untyped-def]
@@ -415,6 +626,51 @@ def _subtract_point(points, x, y, out):  # type: ignore[no-untyped-def]
     for k in range(points.shape[0]):
         out[k, 0] = points[k, 0] - x
         out[k, 1] = points[k, 1] - y
+
+
+@njit
+def _crossing_inside(px, py, sx, sy, qy, ex, ey, slab_y0, slab_h, slab_start, slab_edges):  # type: ignore[no-untyped-def]
+    """points_in_polygon's crossing number (eps = 0) of (px, py) over its slab's edges."""
+    b = _slab_of(py, slab_y0, slab_h, slab_start.shape[0] - 1)
+    inside = False
+    for j in range(slab_start[b], slab_start[b + 1]):
+        k = slab_edges[j]
+        if (sy[k] > py) != (qy[k] > py):
+            x_at = sx[k] + (py - sy[k]) * ex[k] / ey[k]
+            if px < x_at:
+                inside = not inside
+    return inside
+
+
+@njit
+def _line_crossings(px, py, sx, sy, qy, ex, ey, slab_y0, slab_h, slab_start, slab_edges):  # type: ignore[no-untyped-def]
+    """(sorted x_at, count) of the edges that straddle height py: the crossing number of
+    any probe at that height is the parity of the x_at above its abscissa."""
+    b = _slab_of(py, slab_y0, slab_h, slab_start.shape[0] - 1)
+    out = np.empty(slab_start[b + 1] - slab_start[b])
+    m = 0
+    for j in range(slab_start[b], slab_start[b + 1]):
+        k = slab_edges[j]
+        if (sy[k] > py) != (qy[k] > py):
+            x_at = sx[k] + (py - sy[k]) * ex[k] / ey[k]
+            if x_at == x_at:  # a nan never counts (px < nan is False): left out
+                out[m] = x_at
+                m += 1
+    return np.sort(out[:m]), m
+
+
+@njit
+def _count_greater(values, m, x):  # type: ignore[no-untyped-def]
+    """How many of the sorted ``values[:m]`` exceed x (``x < value``), by bisection."""
+    lo = 0
+    hi = m
+    while lo < hi:  # first index with values > x
+        mid = (lo + hi) // 2
+        if values[mid] > x:
+            hi = mid
+        else:
+            lo = mid + 1
+    return m - lo
 
 
 #: _ray_exit_kernel's codes: the ray leaves P at once, it ends at (knot, where), or a
@@ -449,13 +705,24 @@ def _ray_exit_kernel(  # type: ignore[no-untyped-def]
     elen,
     eps,
     scale,
+    slab_y0,
+    slab_h,
+    slab_start,
+    slab_edges,
 ):
     """:func:`ray_exit_reference` on the segment [a, b] (b = a + d, the far end):
     (code, knot, where) with the end point ``a + knot * total * u`` (RayShooter).
 
     ``tol_c`` is segment_contacts' ``eps / |d|``, ``tol_r`` ray_exit's ``eps / total``;
     ``t_v`` the vertices' contact parameters from numpy; ``scale`` bounds the
-    coordinates' magnitude (for the rounding band of the distance test).
+    coordinates' magnitude (for the rounding band of the distance test); ``slab_*``
+    the crossing number's slabs (:func:`_build_slabs`).
+
+    The crossing number of a piece's probe looks only at the edges of the probe's slab;
+    on a horizontal ray (``uy == 0``: every probe has the same y, ``ay``) it counts the
+    sorted abscissae where the straddling edges cross that line, found once per ray:
+    the same comparisons as the loop over every edge (a comb's base ray has O(n) pieces
+    off the boundary, O(n^2) per ray before, issue 15).
     """
     n = sx.shape[0]
     # --- segment_contacts: (i) vertices within eps of the segment, (ii) proper crossings
@@ -527,6 +794,8 @@ def _ray_exit_kernel(  # type: ignore[no-untyped-def]
     n_active = 0
     nxt = 0
     margin = 4.0 * eps + band
+    line_x = np.empty(0)
+    n_line = -1  # the horizontal ray's crossings, not yet found
     for piece in range(c + 1):
         if piece - 1 >= first_stop:
             break
@@ -571,12 +840,16 @@ def _ray_exit_kernel(  # type: ignore[no-untyped-def]
         if near:
             continue  # the piece runs along the boundary: still in P
         # crossing number of the probe (points_in_polygon with eps = 0)
-        inside = False
-        for k in range(n):
-            if (sy[k] > py) != (qy[k] > py):
-                x_at = sx[k] + (py - sy[k]) * ex[k] / ey[k]
-                if px < x_at:
-                    inside = not inside
+        if uy == 0.0:
+            if n_line < 0:
+                line_x, n_line = _line_crossings(
+                    px, py, sx, sy, qy, ex, ey, slab_y0, slab_h, slab_start, slab_edges
+                )
+            inside = _count_greater(line_x, n_line, px) % 2 == 1
+        else:
+            inside = _crossing_inside(
+                px, py, sx, sy, qy, ex, ey, slab_y0, slab_h, slab_start, slab_edges
+            )
         if inside:
             continue
         if unsure:

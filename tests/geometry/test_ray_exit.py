@@ -19,6 +19,7 @@ from hypothesis import strategies as st
 
 from proute import Environment
 from proute.geometry import cuts as environment_module
+from proute.geometry import predicates
 from proute.geometry.predicates import ray_exit_reference
 from tests.scenes import SCENE_NAMES, SCENES, shared_polygons
 from tests.strategies import (
@@ -69,6 +70,14 @@ def _check_rays(vertices: list[list[float]], seed: int, random_rays: int = 20) -
                 env.ray_exit(origin, direction, side),
                 ray_exit_reference(origin, direction, *args, side),
             )
+    # the batched pass (the cuts' path) answers as the single rays do
+    origins = np.array([o for o, _ in rays for _ in range(3)])
+    directions = np.array([d for _, d in rays for _ in range(3)])
+    sides = np.tile([1, -1, 0], len(rays))
+    for got, o, d, side in zip(
+        env.ray_exits(origins, directions, sides), origins, directions, sides, strict=True
+    ):
+        _same(got, env.ray_exit(o, d, int(side)))
 
 
 def _check_chains(vertices: list[list[float]]) -> None:
@@ -105,6 +114,33 @@ def _check_chains(vertices: list[list[float]]) -> None:
 def test_rays_and_chains_on_the_scenes(name: str) -> None:
     _check_rays(SCENES[name], 0)
     _check_chains(SCENES[name])
+
+
+def test_the_batched_dot_products_are_numpys_here() -> None:
+    # where they are not, shoot_many shoots one ray at a time (same answers, slower)
+    assert predicates.blas_dots_reproduced()
+
+
+def test_vertex_within_agrees_with_the_nearest_vertex_scan() -> None:
+    env = Environment(_comb(25))
+    rng = np.random.default_rng(3)
+    at_vertices = env.cumulative[:-1]
+    probes = (
+        np.concatenate(
+            [
+                at_vertices,
+                at_vertices + env.eps * rng.uniform(-2, 2, env.n),
+                rng.uniform(0, env.perimeter, 200),
+            ]
+        )
+        % env.perimeter
+    )
+    for s in probes.tolist():
+        want = environment_module._nearest_vertex_kernel(env.cumulative, s, env.perimeter)
+        got = environment_module._vertex_within_kernel(env.cumulative, s, env.perimeter, env.eps)
+        assert (got[1] <= env.eps) == (want[1] <= env.eps)
+        if want[1] <= env.eps:
+            assert got == want
 
 
 def test_comb_rays_along_the_collinear_base() -> None:
