@@ -27,6 +27,7 @@ import shapely
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from proute.cut_paths import connect_open_cuts
 from proute.errors import InvalidOption
 from proute.geometry import Environment
 from proute.geometry.predicates import cross2, point_segment_distance
@@ -92,6 +93,11 @@ class RRTOptions:
         (shortened by a margin) instead of discarding the sample. Ours, not the paper's:
         ``False`` (with ``goal_bias=0``) is the paper's Algorithm 1. None means
         :data:`DEFAULT_TRUNCATE`.
+    connect
+        When the sampling stops (the iteration cap, or :data:`SAMPLING_SHARE` of the time
+        limit) with cuts open, join each to the tree by a shortest path in P
+        (:mod:`proute.cut_paths`, issue 15; ours, not the paper's). ``False`` stops there,
+        as the paper's algorithm does. Not with a footprint's cut pieces.
     """
 
     step: float | None = None
@@ -99,6 +105,7 @@ class RRTOptions:
     max_iterations: int = 200_000
     time_limit_s: float = 20.0
     truncate: bool | None = None
+    connect: bool = True
 
     def __post_init__(self) -> None:
         if self.step is not None and not (np.isfinite(self.step) and self.step > 0):
@@ -183,6 +190,9 @@ class RRTResult:
         Ids of essential cuts never touched (empty on success).
     seconds
         Wall-clock time.
+    connected
+        Cuts reached by a shortest path after the sampling stopped
+        (:mod:`proute.cut_paths`), not by a sample.
     """
 
     status: Status
@@ -190,6 +200,7 @@ class RRTResult:
     iterations: int
     unvisited: tuple[int, ...]
     seconds: float
+    connected: int = 0
 
 
 class ValidityChecker:
@@ -867,11 +878,15 @@ def grow_rrt(
             kd = cKDTree(tree.points[: tree.size])
             kd_size = tree.size
 
+    # the sampling's share of the time limit: the rest is for the shortest paths to the
+    # cuts it leaves open (proute.cut_paths; not with a footprint's cut pieces)
+    connect = options.connect and cut_pieces is None
+    sampling_limit = options.time_limit_s * (SAMPLING_SHARE if connect else 1.0)
     while n_open:
         if iterations >= options.max_iterations:
             status = "exhausted_iterations"
             break
-        if time.perf_counter() - started > options.time_limit_s:
+        if time.perf_counter() - started > sampling_limit:
             status = "exhausted_time"
             break
         # Samples are drawn in blocks, and their nearest vertices among the KD-tree's
@@ -933,13 +948,35 @@ def grow_rrt(
                     aim_biased(j)
             if n_cov:
                 aim_biased(j)  # the open cuts changed: re-aim the biased samples left
+    connected = 0
+    if n_open and connect:
+        connected = connect_open_cuts(
+            checker.env,
+            tree,
+            cut_a,
+            cut_b,
+            unvisited,
+            step=step,
+            tol=tol,
+            deadline=started + options.time_limit_s,
+        )
+        if not unvisited.any():
+            status = "success"
     return RRTResult(
         status=status,
         route=tree.route(),
         iterations=iterations,
         unvisited=tuple(int(c) for c in np.nonzero(unvisited)[0]),
         seconds=time.perf_counter() - started,
+        connected=connected,
     )
+
+
+#: Share of RRTOptions.time_limit_s for the sampling; what is left (and the time the
+#: iteration cap leaves) joins the open cuts by shortest paths (proute.cut_paths). Every
+#: shared polygon that Algorithm 1 solved with the default options took at most 6 s of
+#: its 20 s (seed 1, measured for issue 15), so the share changes none of their trees.
+SAMPLING_SHARE = 0.5
 
 
 #: Samples drawn (and nearest-neighbour queries batched) per block of Algorithm 1.

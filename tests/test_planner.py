@@ -100,7 +100,8 @@ def test_convex_plan_is_one_point_with_zero_speed() -> None:
 
 def test_planner_exhausted_is_reported_with_unvisited_cuts() -> None:
     with pytest.raises(PlannerExhausted) as info:
-        plan(SCENES["comb"], seed=0, rrt={"max_iterations": 1, "goal_bias": 0.0})
+        # connect=False: the sampling alone (the shortest paths would reach every cut)
+        plan(SCENES["comb"], seed=0, rrt={"max_iterations": 1, "goal_bias": 0.0, "connect": False})
     assert info.value.code == "planner_exhausted"
     assert info.value.details["unvisited_cuts"]
     # it names the budget to raise, with the other one's use
@@ -114,7 +115,8 @@ def test_planner_exhausted_is_reported_with_unvisited_cuts() -> None:
 
 def test_rrt_exhaustion_is_a_result_not_an_exception() -> None:
     env = Environment(SCENES["comb"])
-    r = grow_rrt(env, seed=0, options=RRTOptions(max_iterations=2, goal_bias=0.0))
+    options = RRTOptions(max_iterations=2, goal_bias=0.0, connect=False)
+    r = grow_rrt(env, seed=0, options=options)
     assert r.status == "exhausted_iterations"
     assert set(r.unvisited) | set(r.route.coverage) == set(range(len(env.essential_cuts)))
 
