@@ -163,9 +163,10 @@ class Boundary:
 
     def ray_exits(
         self, origins: Any, directions: Any, stop_sides: Any
-    ) -> list[tuple[FloatArray, float] | None]:
+    ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
         """:meth:`ray_exit` of every ray ``(origins[i], directions[i], stop_sides[i])``,
-        in one compiled pass (:meth:`predicates.RayShooter.shoot_many`; the cuts, issue 15).
+        in one compiled pass: (points, wheres, ends) as
+        :meth:`predicates.RayShooter.shoot_many` returns them (the cuts, issue 15).
         """
         return self._ray_shooter.shoot_many(origins, directions, stop_sides)
 

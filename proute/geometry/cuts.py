@@ -85,10 +85,15 @@ class CutSet:
     closures
         ``closures[i]``: :func:`chain_closure` of ``cuts[i]``'s trimmed chain, as
         (start, end) arc positions.
+    pocket_bounds, closure_bounds
+        The same as (c, 2) arrays: the pockets' (start, end) and ``closures`` (what
+        :func:`essential_cuts` reads; None: built from the tuples).
     """
 
     cuts: tuple[Cut, ...]
     closures: tuple[tuple[float, float], ...]
+    pocket_bounds: FloatArray | None = None
+    closure_bounds: FloatArray | None = None
 
 
 def compute_cuts(boundary: Boundary) -> CutSet:
@@ -121,13 +126,11 @@ def compute_cuts(boundary: Boundary) -> CutSet:
     directions[1::2] = v - verts[(reflex + 1) % boundary.n]
     ks = np.repeat(reflex, 2)
     forward = np.tile(np.array([True, False]), reflex.size)
-    hits = boundary.ray_exits(origins, directions, np.where(forward, 1, -1))
-    for i, hit in enumerate(hits):
-        if hit is None:  # a reflex vertex always has interior ahead of both edges
-            name = "forward" if forward[i] else "backward"
-            raise RuntimeError(f"cut ray of reflex vertex {ks[i]} ({name}) leaves P at once")
-    points = np.array([hit[0] for hit in hits])  # type: ignore[index]
-    wheres = np.array([hit[1] for hit in hits])  # type: ignore[index]
+    points, wheres, ends = boundary.ray_exits(origins, directions, np.where(forward, 1, -1))
+    if not ends.all():  # a reflex vertex always has interior ahead of both edges
+        i = int(np.argmin(ends))
+        name = "forward" if forward[i] else "backward"
+        raise RuntimeError(f"cut ray of reflex vertex {ks[i]} ({name}) leaves P at once")
     core, closure, ring_start, rings, ok = _cut_chains_kernel(
         boundary.cumulative,
         boundary.vertices,
@@ -146,33 +149,40 @@ def compute_cuts(boundary: Boundary) -> CutSet:
     for array in (segments, chords, rings):
         array.setflags(write=False)
     out: list[Cut] = []
-    chains: list[tuple[float, float]] = []
-    bounds = ring_start.tolist()
-    for i, (k, is_forward, where) in enumerate(
-        zip(ks.tolist(), forward.tolist(), wheres.tolist(), strict=True)
-    ):
+    chains = closure.tolist()
+    bounds = core.tolist()
+    ring_bounds = ring_start.tolist()
+    rows = zip(
+        ks.tolist(), forward.tolist(), wheres.tolist(), ok.tolist(), segments, chords, strict=True
+    )
+    for i, (k, is_forward, where, fine, segment, chord) in enumerate(rows):
         kind: CutKind = "forward" if is_forward else "backward"
-        if ok[i]:
-            chains.append((float(closure[i, 0]), float(closure[i, 1])))
-            pocket = _frozen(
-                Pocket,
-                start=float(core[i, 0]),
-                end=float(core[i, 1]),
-                chord=chords[i],
-                ring=rings[bounds[i] : bounds[i + 1]],
-            )
+        if fine:
+            start, end = bounds[i]
+            ring = rings[ring_bounds[i] : ring_bounds[i + 1]]
+            fields = {"start": start, "end": end, "chord": chord, "ring": ring}
+            pocket = _frozen(Pocket, fields)
         else:
-            pocket, chain = _pocket_by_methods(boundary, k, kind, where, segments[i])
-            chains.append(chain)
-        out.append(
-            _frozen(
-                Cut, index=i, vertex=k, kind=kind, segment=segments[i], hit=where, pocket=pocket
-            )
-        )
-    return CutSet(tuple(out), tuple(chains))
+            pocket, chains[i] = _pocket_by_methods(boundary, k, kind, where, segment)
+            bounds[i] = [pocket.start, pocket.end]
+        fields = {
+            "index": i,
+            "vertex": k,
+            "kind": kind,
+            "segment": segment,
+            "hit": where,
+            "pocket": pocket,
+        }
+        out.append(_frozen(Cut, fields))
+    return CutSet(
+        tuple(out),
+        tuple((s, e) for s, e in chains),
+        np.array(bounds, dtype=float).reshape(-1, 2),
+        np.array(chains, dtype=float).reshape(-1, 2),
+    )
 
 
-def _frozen(cls: type[Any], **fields: Any) -> Any:
+def _frozen(cls: type[Any], fields: dict[str, Any]) -> Any:
     """An instance of the frozen dataclass ``cls`` with ``fields``, without its __init__.
 
     Its generated __init__ sets each field through ``object.__setattr__`` (~2 us for a
@@ -210,14 +220,16 @@ def essential_cuts(boundary: Boundary, cut_set: CutSet) -> tuple[Cut, ...]:
     cuts = cut_set.cuts
     if not cuts:
         return ()
-    starts = np.array([c.pocket.start for c in cuts])
-    ends = np.array([c.pocket.end for c in cuts])
-    outer_starts = np.array([chain[0] for chain in cut_set.closures])
-    outer_ends = np.array([chain[1] for chain in cut_set.closures])
+    pockets = cut_set.pocket_bounds
+    if pockets is None:
+        pockets = np.array([(c.pocket.start, c.pocket.end) for c in cuts])
+    outer = cut_set.closure_bounds
+    if outer is None:
+        outer = np.array(cut_set.closures)
     dominated = _dominated_kernel(
-        outer_starts, outer_ends, starts, ends, boundary.perimeter, boundary.eps
+        outer[:, 0], outer[:, 1], pockets[:, 0], pockets[:, 1], boundary.perimeter, boundary.eps
     )
-    return tuple(c for c, d in zip(cuts, dominated, strict=True) if not d)
+    return tuple(c for c, d in zip(cuts, dominated.tolist(), strict=True) if not d)
 
 
 # ------------------------------------------------------------------ chains of P

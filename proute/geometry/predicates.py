@@ -422,7 +422,7 @@ class RayShooter:
 
     def shoot_many(
         self, origins: FloatArray, directions: FloatArray, stop_sides: NDArray[np.int64]
-    ) -> list[tuple[FloatArray, float] | None]:
+    ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
         """:meth:`shoot` of every ray ``(origins[i], directions[i], stop_sides[i])``.
 
         One compiled pass over the rays (:func:`_shoot_many_kernel`) instead of one Python
@@ -432,36 +432,35 @@ class RayShooter:
         (:func:`blas_dots_reproduced` checks that once per process; where it fails every
         ray goes through :meth:`shoot`), and a ray the kernel cannot decide exactly goes
         through :meth:`shoot` too: so every answer is :meth:`shoot`'s, bit for bit.
+
+        Returns
+        -------
+        (points (r, 2), wheres (r,), ends (r,)): where ``ends[i]``, ray i ends at
+        ``points[i]``, boundary location ``wheres[i]`` (:meth:`shoot`'s pair); elsewhere
+        it leaves P at once (:meth:`shoot`'s None) and the row holds zeros.
         """
-        origins = np.asarray(origins, dtype=float).reshape(-1, 2)
+        origins = np.ascontiguousarray(origins, dtype=float).reshape(-1, 2)
         directions = np.asarray(directions, dtype=float).reshape(-1, 2)
         sides = np.asarray(stop_sides, dtype=np.int64).reshape(-1)
-        if not blas_dots_reproduced():
-            return [
-                self.shoot(o, d, int(s)) for o, d, s in zip(origins, directions, sides, strict=True)
-            ]
-        # shoot's elementwise numpy operations, on every ray at once (the same values)
-        u = directions / np.hypot(directions[:, 0], directions[:, 1])[:, None]
-        total = 2.0 * self.reach
-        far = origins + total * u
-        codes, knots, wheres = _shoot_many_kernel(
-            np.ascontiguousarray(origins),
-            np.ascontiguousarray(u),
-            np.ascontiguousarray(far),
-            sides,
-            total,
-            self._edges,
-        )
-        points = origins + (knots * total)[:, None] * u
-        out: list[tuple[FloatArray, float] | None] = []
-        for i, code in enumerate(codes.tolist()):
-            if code == _ENDS:
-                out.append((points[i], float(wheres[i])))
-            elif code == _LEAVES:
-                out.append(None)
-            else:
-                out.append(self.shoot(origins[i], directions[i], int(sides[i])))
-        return out
+        r = len(origins)
+        if blas_dots_reproduced():
+            # shoot's elementwise numpy operations, on every ray at once (the same values)
+            u = directions / np.hypot(directions[:, 0], directions[:, 1])[:, None]
+            total = 2.0 * self.reach
+            far = origins + total * u
+            codes, knots, wheres = _shoot_many_kernel(origins, u, far, sides, total, self._edges)
+            points = origins + (knots * total)[:, None] * u
+        else:
+            codes = np.full(r, _AMBIGUOUS)
+            points, wheres = np.zeros((r, 2)), np.zeros(r)
+        ends = codes == _ENDS
+        for i in np.nonzero(codes == _AMBIGUOUS)[0].tolist():
+            one = self.shoot(origins[i], directions[i], int(sides[i]))
+            if one is not None:
+                points[i], wheres[i], ends[i] = one[0], one[1], True
+        points[~ends] = 0.0
+        wheres[~ends] = 0.0
+        return points, wheres, ends
 
 
 @intrinsic

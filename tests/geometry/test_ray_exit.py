@@ -74,10 +74,9 @@ def _check_rays(vertices: list[list[float]], seed: int, random_rays: int = 20) -
     origins = np.array([o for o, _ in rays for _ in range(3)])
     directions = np.array([d for _, d in rays for _ in range(3)])
     sides = np.tile([1, -1, 0], len(rays))
-    for got, o, d, side in zip(
-        env.ray_exits(origins, directions, sides), origins, directions, sides, strict=True
-    ):
-        _same(got, env.ray_exit(o, d, int(side)))
+    points, wheres, ends = env.ray_exits(origins, directions, sides)
+    for i, (o, d, side) in enumerate(zip(origins, directions, sides, strict=True)):
+        _same((points[i], float(wheres[i])) if ends[i] else None, env.ray_exit(o, d, int(side)))
 
 
 def _check_chains(vertices: list[list[float]]) -> None:
