@@ -9,8 +9,8 @@ index (SPEC.md section 5) knows the shortest path to it. :func:`connect_open_cut
 after the sampling phase of :func:`proute.rrt.grow_rrt` has stopped with cuts open: for
 each open cut it joins the tree to the cut's midpoint by a shortest path in P (its
 bends moved a little off the reflex vertices into P where that keeps every leg in P),
-cut into pieces no longer than the step, and marks the cuts that point lies on. Ours,
-not the paper's.
+cut into pieces no longer than the step (at most 64 a leg), and marks the cuts that
+point lies on. Ours, not the paper's.
 """
 
 from __future__ import annotations
@@ -27,16 +27,29 @@ from scipy.spatial import cKDTree
 
 from proute.geometry import Environment
 
-__all__ = ["connect_open_cuts", "shortest_path_points"]
+__all__ = ["connect_open_cuts", "cuts_through", "shortest_path_points"]
 
 FloatArray = NDArray[np.float64]
 
 #: Tree vertices tried per candidate bend and near the target, and candidate bends.
 _NEAREST = 4
 _BENDS = 8
+#: At most this many pieces per leg of a path (a tiny step must not make millions).
+_MAX_PIECES = 64
 #: Moves of a bend off its reflex vertex, as fractions of the step, tried in turn (0:
 #: the vertex itself, in closed P).
 _PUSHES = (1e-3, 1e-6, 0.0)
+
+
+def cuts_through(
+    point: FloatArray, cut_a: FloatArray, cut_b: FloatArray, tol: float
+) -> NDArray[np.int64]:
+    """Indices of cut segments passing within ``tol`` of ``point``."""
+    e = cut_b - cut_a
+    len2 = np.einsum("ij,ij->i", e, e)
+    t = np.clip(np.einsum("ij,ij->i", point[None, :] - cut_a, e) / len2, 0.0, 1.0)
+    closest = cut_a + t[:, None] * e
+    return np.nonzero(np.hypot(*(closest - point[None, :]).T) <= tol)[0].astype(np.int64)
 
 
 class _Growing(Protocol):
@@ -169,7 +182,8 @@ def connect_open_cuts(
     unvisited
         (c,) the open cuts; updated in place.
     step
-        The RRT's step: legs are cut into pieces no longer than it.
+        The RRT's step: legs are cut into pieces no longer than it (at most
+        ``_MAX_PIECES`` per leg).
     tol
         Distance within which a point lies on a cut (the RRT's).
     deadline
@@ -179,8 +193,6 @@ def connect_open_cuts(
     -------
     The number of cuts reached.
     """
-    from proute.rrt import _cuts_through
-
     reached = 0
     for c in np.nonzero(unvisited)[0].tolist():
         if time.perf_counter() > deadline:
@@ -198,11 +210,13 @@ def connect_open_cuts(
         parent = i
         for point in moved:
             leg = point - tree.points[parent]
-            pieces = max(1, math.ceil(float(np.hypot(*leg)) / step))
+            ratio = float(np.hypot(*leg)) / step
+            pieces = min(math.ceil(ratio), _MAX_PIECES) if math.isfinite(ratio) else _MAX_PIECES
+            pieces = max(1, pieces)
             origin = tree.points[parent].copy()
             for j in range(1, pieces + 1):
                 parent = tree.add(origin + (j / pieces) * leg if j < pieces else point, parent)
-        for hit in _cuts_through(moved[-1], cut_a, cut_b, tol).tolist():
+        for hit in cuts_through(moved[-1], cut_a, cut_b, tol).tolist():
             if unvisited[hit]:
                 tree.coverage[hit] = parent
                 unvisited[hit] = False

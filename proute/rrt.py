@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from proute.cut_paths import connect_open_cuts
+from proute.cut_paths import cuts_through as _cuts_through
 from proute.errors import InvalidOption
 from proute.geometry import Environment
 from proute.geometry.predicates import cross2, point_segment_distance
@@ -666,17 +667,6 @@ def _first_cut_crossing_reference(
     t_min = float(t_hit.min())
     ids = np.nonzero(t_hit <= t_min + tol_t)[0]
     return ids.astype(np.int64), min(t_min, 1.0)
-
-
-def _cuts_through(
-    point: FloatArray, cut_a: FloatArray, cut_b: FloatArray, tol: float
-) -> NDArray[np.int64]:
-    """Indices of cut segments passing within ``tol`` of ``point``."""
-    e = cut_b - cut_a
-    len2 = np.einsum("ij,ij->i", e, e)
-    t = np.clip(np.einsum("ij,ij->i", point[None, :] - cut_a, e) / len2, 0.0, 1.0)
-    closest = cut_a + t[:, None] * e
-    return np.nonzero(np.hypot(*(closest - point[None, :]).T) <= tol)[0].astype(np.int64)
 
 
 @dataclass

@@ -264,7 +264,9 @@ CASES = [
             {
                 "polygon": L_SHAPE,
                 "seed": 1,
-                "rrt": {"max_iterations": 1, "goal_bias": 0, "step": 0.001},
+                # the time limit too: past the iteration cap the RRT joins the open
+                # cuts by shortest paths (proute.cut_paths) while time is left
+                "rrt": {"max_iterations": 1, "goal_bias": 0, "step": 0.001, "time_limit_s": 1e-6},
             }
         ),
     ),
