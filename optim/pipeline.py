@@ -25,12 +25,20 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar
 
 from optim.refine import refine as refine_route
-from proute.document import finish_document, finite
-from proute.errors import OutsidePolygon, ProuteError
+from proute.document import coverage_plan_to_dict, finish_document, finite, route_to_dict
+from proute.errors import InvalidOption, OutsidePolygon, ProuteError
 from proute.geometry import Environment
+from proute.geometry.holes import HoledEnvironment
 from proute.pipeline import Stage, plan
 
-__all__ = ["DEFAULT_REFINE_TIME_LIMIT_S", "RRT_SHARE", "ProgressReport", "plan_document"]
+__all__ = [
+    "COVERAGE_SHARE",
+    "DEFAULT_REFINE_TIME_LIMIT_S",
+    "RRT_SHARE",
+    "ProgressReport",
+    "has_holes",
+    "plan_document",
+]
 
 #: Share of the plan's ``time_limit_s`` that Algorithm 1 may use unless ``rrt`` gives its
 #: own ``time_limit_s`` (issue 15). Without a tree there is no route at all, so it gets the
@@ -138,6 +146,129 @@ def _guard_start(doc: dict[str, Any], start: list[float]) -> None:
     doc["guard_start"] = step.to_dict()["guard"]
 
 
+def has_holes(polygon: Any) -> bool:
+    """Whether ``polygon`` (any form :func:`plan_document` takes) has holes (issue 19)."""
+    if isinstance(polygon, HoledEnvironment):
+        return polygon.n_holes > 0
+    if isinstance(polygon, Mapping):
+        if polygon.get("type") == "Polygon":
+            return len(polygon.get("coordinates") or []) > 1
+        return bool(polygon.get("holes"))
+    return False
+
+
+#: Share of a plan's ``time_limit_s`` for the covering route of P with holes (issue 19);
+#: the pursuit game, which gives the plan its speed, takes what is left.
+COVERAGE_SHARE = 0.4
+#: ``warnings[k]`` of a plan with holes that asked for refinement (issue 19).
+HOLES_NOT_REFINED = (
+    "routes of P with holes are not refined: the refiner minimises v', which is not "
+    "defined with holes, and no cheap proxy of the game's speed is known to it"
+)
+
+
+def _plan_holes(
+    polygon: Any,
+    *,
+    seed: int | None,
+    intruder_speed: float,
+    intruder_start: Sequence[float] | None,
+    robot_radius: float,
+    time_limit_s: float | None,
+    refine: bool,
+    game_resolution: float | None,
+    game_grid: Mapping[str, Any] | None,
+    include: Sequence[str],
+    progress: Callable[[dict[str, Any]], None] | None,
+) -> dict[str, Any]:
+    """:func:`plan_document` for P with holes: covering route, then the game (issue 19).
+
+    Decisions: the route is :func:`proute.coverage.coverage_route`'s tree; its speed is
+    the pursuit game's certified ``v_conservative`` (the game always runs: it is the only
+    speed), the guard's start and moves come from the game's policy (POST /track with
+    ``strategy: "game"``), the route is not refined (:data:`HOLES_NOT_REFINED`), and a
+    robot footprint is refused (its erosion of P is not implemented for holes).
+    """
+    from proute.coverage import CoverageOptions, coverage_route
+    from proute.game import game_speed
+
+    started = time.perf_counter()
+    if robot_radius > 0:
+        raise InvalidOption(
+            "robot_radius > 0 is not supported for polygons with holes yet (the footprint's "
+            "erosion of P is implemented for simple polygons only)",
+            code="holes_footprint_not_supported",
+            field="robot_radius",
+        )
+    env = polygon if isinstance(polygon, HoledEnvironment) else HoledEnvironment(polygon)
+    if intruder_start is not None and not env.contains_point(intruder_start):
+        raise OutsidePolygon(
+            f"intruder_start {intruder_start} is not in the polygon",
+            field="intruder_start",
+            point=intruder_start,
+        )
+    sink = progress or (lambda _: None)
+    done: list[dict[str, Any]] = []
+
+    def report(stage: str, share: float) -> None:
+        sink({"stage": stage, "progress": share, "stages_done": list(done)})
+
+    budget = 60.0 if time_limit_s is None else float(time_limit_s)
+    report("coverage", 0.0)
+    cover = coverage_route(
+        env, seed=seed, options=CoverageOptions(time_limit_s=max(COVERAGE_SHARE * budget, 1e-3))
+    )
+    stage = {
+        "name": "coverage",
+        "vertices": cover.route.n_vertices,
+        "length": cover.route.length,
+        "v_prime": None,
+        "seconds": cover.seconds,
+        "status": "done",
+        "route": route_to_dict(cover.route),
+    }
+    done.append({"name": "coverage", "seconds": cover.seconds, "v_prime": None})
+    report("game", 0.4)
+    left = max(budget - (time.perf_counter() - started), 1e-3)
+    game = game_speed(
+        env,
+        cover.route,
+        intruder_speed=intruder_speed,
+        resolution=game_resolution,
+        time_limit_s=left,
+        **(game_grid or {}),
+    )
+    doc = finite(
+        coverage_plan_to_dict(
+            env,
+            cover,
+            game.to_dict(),
+            seed=seed,
+            intruder_speed=intruder_speed,
+            stages=[stage],
+        )
+    )
+    if game.status != "ok":
+        doc.setdefault("warnings", []).append(
+            {
+                "code": "game_budget_exhausted",
+                "message": f"the pursuit game stopped early ({game.status}): its speed is "
+                "the smallest feasible one it found, still certified",
+            }
+        )
+    if refine:
+        doc.setdefault("warnings", []).append(
+            {"code": "holes_not_refined", "message": HOLES_NOT_REFINED}
+        )
+    if intruder_start is not None:
+        doc["guard_start"] = None
+        doc["guard_start_reason"] = (
+            "P has holes: the guard's start and moves come from the pursuit game's policy "
+            '(POST /track with strategy "game")'
+        )
+    return finish_document(doc, ring=doc["polygon"], include=include)
+
+
 def plan_document(
     polygon: Any,
     *,
@@ -198,6 +329,21 @@ def plan_document(
     ProuteError
         InvalidPolygon, InvalidOption, OutsidePolygon, PlannerExhausted (client input).
     """
+    if has_holes(polygon):
+        # issue 19: P with holes has no v'; its route covers P, its speed is the game's
+        return _plan_holes(
+            polygon,
+            seed=seed,
+            intruder_speed=intruder_speed,
+            intruder_start=intruder_start,
+            robot_radius=robot_radius,
+            time_limit_s=time_limit_s,
+            refine=refine,
+            game_resolution=game_resolution,
+            game_grid=game_grid,
+            include=include,
+            progress=progress,
+        )
     started = time.perf_counter()
     budget = math.inf if time_limit_s is None else time_limit_s
 

@@ -29,6 +29,7 @@ import numpy as np
 
 from proute.errors import InvalidState
 from proute.geometry import Environment
+from proute.geometry.holes import HoledEnvironment
 from proute.route import Representative, Route
 
 if TYPE_CHECKING:  # proute.pipeline imports this module
@@ -36,9 +37,11 @@ if TYPE_CHECKING:  # proute.pipeline imports this module
 
 __all__ = [
     "MAX_STAGE_ROUTE_VERTICES",
+    "HOLES_V_PRIME_REASON",
     "TREES_OMITTED",
     "VERSION",
     "PlanDocument",
+    "coverage_plan_to_dict",
     "encode_document",
     "finish_document",
     "finite",
@@ -142,6 +145,60 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
     return doc
 
 
+#: ``speeds.v_prime_reason`` of a plan of P with holes (issue 19).
+HOLES_V_PRIME_REASON = (
+    "P has holes: the paper's bound v' (SPEC.md section 7) is defined for simple polygons "
+    "only (a cut from a hole's vertex does not split P, so essential cuts and pockets do "
+    "not carry over); the certified speed is the pursuit game's, speeds.game.v_conservative"
+)
+
+
+def coverage_plan_to_dict(
+    env: Any,
+    coverage: Any,
+    game: Mapping[str, Any],
+    *,
+    seed: int | None,
+    intruder_speed: float,
+    stages: Sequence[Mapping[str, Any]],
+) -> dict[str, Any]:
+    """The plan document of P with holes (issue 19; docs/api.md, "Polygons with holes").
+
+    The same top-level keys as :func:`plan_to_dict` so that every reader finds them,
+    plus ``holes`` (the holes' rings, CW, after the outer ring's indices in
+    ``reflex_vertices``) and ``coverage`` (the route's visibility certificate,
+    :meth:`proute.coverage.CoverageRoute.to_dict`). ``essential_cuts`` is empty and
+    ``speeds`` says why v' is null (:data:`HOLES_V_PRIME_REASON`); ``speeds.game`` is the
+    route's pursuit game (:meth:`proute.game.GameResult.to_dict`).
+    """
+    start, stop = env.rings[0]
+    return {
+        "polygon": env.vertices[start:stop].tolist(),
+        "holes": [env.vertices[a:b].tolist() for a, b in env.rings[1:]],
+        "reflex_vertices": list(env.reflex_vertices),
+        "essential_cuts": [],
+        "route": route_to_dict(coverage.route),
+        "coverage": coverage.to_dict(),
+        "speeds": {
+            "bounded": False,
+            "v_prime": None,
+            "rho": None,
+            "v_prime_reason": HOLES_V_PRIME_REASON,
+            "worst_pair": None,
+            "pairs": [],
+            "worst_reflex_vertices": None,
+            "pairs_in_table": 0,
+            "pairs_evaluated": 0,
+            "game": dict(game),
+        },
+        "stages": [dict(s) for s in stages],
+        "unserved_reflex_vertices": [],
+        "intruder_speed": intruder_speed,
+        "seed": seed,
+        "version": VERSION,
+    }
+
+
 def finite(value: Any) -> Any:
     """A JSON-ready copy of ``value`` with NaN and infinities replaced by None."""
     if isinstance(value, float):
@@ -179,6 +236,8 @@ def plan_summary(doc: Mapping[str, Any]) -> dict[str, Any]:
     v_prime = speeds.get("v_prime")
     rho = speeds.get("rho")
     v_i = float(doc.get("intruder_speed") or 1.0)
+    if doc.get("holes"):
+        return _holes_summary(speeds, v_i)
     if speeds.get("bounded") and v_prime is not None:
         if v_prime == 0:
             message = (
@@ -196,6 +255,33 @@ def plan_summary(doc: Mapping[str, Any]) -> dict[str, Any]:
         "guard_speed": None,
         "speed_ratio": None,
         "message": _unbounded_sentence(doc),
+    }
+
+
+def _holes_summary(speeds: Mapping[str, Any], v_i: float) -> dict[str, Any]:
+    """The summary of a plan with holes: its speed is the game's certified one (issue 19)."""
+    v = (speeds.get("game") or {}).get("v_conservative")
+    if v is None:
+        return {
+            "feasible": False,
+            "guard_speed": None,
+            "speed_ratio": None,
+            "message": (
+                "no finite guard speed is certified on this route: P has holes, so the "
+                "paper's v' is not defined, and the pursuit game found no safe strategy on "
+                "its grid (speeds.game.v_conservative is null)"
+            ),
+        }
+    return {
+        "feasible": True,
+        "guard_speed": v,
+        "speed_ratio": v / v_i,
+        "message": (
+            f"A guard moving at {v:.4g} units/s along the route with the pursuit game's "
+            f'policy (POST /track, strategy "game") keeps an intruder of speed {v_i:g} '
+            "units/s in sight (the game's certified speed: P has holes, so the paper's v' "
+            "is not defined)."
+        ),
     }
 
 
@@ -289,6 +375,14 @@ def finish_document(
 
 
 # ------------------------------------------------------------------------------ reader
+def _document_environment(doc: Mapping[str, Any]) -> Any:
+    """``polygon`` (and ``holes``, issue 19) as an environment."""
+    holes = doc.get("holes")
+    if holes:
+        return HoledEnvironment({"type": "Polygon", "coordinates": [doc["polygon"], *holes]})
+    return Environment(doc["polygon"])
+
+
 @dataclass(frozen=True, eq=False)
 class PlanDocument:
     """What a stored plan document holds for tracking and the pursuit game.
@@ -296,7 +390,8 @@ class PlanDocument:
     Attributes
     ----------
     env
-        The environment (recomputed deterministically from ``polygon``).
+        The environment (recomputed deterministically from ``polygon``; a
+        :class:`~proute.geometry.holes.HoledEnvironment` when the document has ``holes``).
     route
         The final route with its coverage points (``essential_cuts[k].vertex``) and
         representatives.
@@ -308,7 +403,7 @@ class PlanDocument:
         ``speeds.game.resolution``; None for a plan without the pursuit game.
     """
 
-    env: Environment
+    env: Any  # Environment, or HoledEnvironment for a plan with holes (issue 19)
     route: Route
     v_prime: float
     intruder_speed: float
@@ -332,7 +427,7 @@ def read_plan(doc: Mapping[str, Any]) -> PlanDocument:
         If ``polygon`` is not a valid polygon.
     """
     try:
-        env = Environment(doc["polygon"])
+        env = _document_environment(doc)
         route_doc = doc["route"]
         coverage = {
             int(c["id"]): int(c["vertex"])

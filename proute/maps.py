@@ -189,7 +189,7 @@ class ImportedFloor:
         """The floor as a GeoJSON Polygon (RFC 7946: closed rings, exterior CCW).
 
         POST /plan and ``proute plan`` accept this object as it is (a polygon with holes
-        is refused by the planner with ``holes_not_supported`` until holes are supported).
+        is planned by visibility coverage and the pursuit game, issue 19).
         """
         rings = [self.polygon.exterior, *self.polygon.interiors]
         return {

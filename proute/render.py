@@ -560,8 +560,25 @@ def _title(doc: Mapping[str, Any], route_doc: Mapping[str, Any], stage: str | No
 
 
 # ---------------------------------------------------------------------------- plan_svg
-def _polygon_element(canvas: _Canvas, ring: Any) -> str:
-    """The environment polygon, drawn the same way in every picture."""
+def _polygon_element(canvas: _Canvas, ring: Any, holes: Sequence[Any] = ()) -> str:
+    """The environment polygon, drawn the same way in every picture.
+
+    With holes (issue 19) it is one ``path`` whose even-odd fill leaves the holes empty
+    (same id, fill and stroke); a simple polygon stays a ``polygon`` element.
+    """
+    if len(holes):
+        rings = [ring, *holes]
+        d = " ".join("M " + canvas.points_attr(r).replace(" ", " L ") + " Z" for r in rings)
+        return _el(
+            "path",
+            id="polygon",
+            d=d,
+            fill=PALETTE["polygon_fill"],
+            fill_rule="evenodd",
+            stroke=PALETTE["polygon_edge"],
+            stroke_width=canvas.u(1.8),
+            stroke_linejoin="round",
+        )
     return _el(
         "polygon",
         id="polygon",
@@ -584,6 +601,7 @@ class _PlanScene:
     polygon: FloatArray
     vertices: FloatArray
     edges: list[tuple[int, ...]]
+    holes: tuple[FloatArray, ...]
     representatives: list[Mapping[str, Any]]
     cuts: list[Mapping[str, Any]]
     coverage: dict[Any, Any]
@@ -598,6 +616,11 @@ class _PlanScene:
         """Whether the tree is big enough to draw thinner (over 200 vertices)."""
         return len(self.vertices) > 200
 
+    @property
+    def points(self) -> FloatArray:
+        """The outer ring's vertices then the holes' (what ``reflex_vertices`` indexes)."""
+        return np.vstack([self.polygon, *self.holes]) if self.holes else self.polygon
+
 
 def _read_plan(
     doc: Mapping[str, Any],
@@ -609,6 +632,7 @@ def _read_plan(
 ) -> _PlanScene:
     """The :class:`_PlanScene` of ``doc`` drawing ``route_doc`` (see :func:`plan_svg`)."""
     polygon = _ring_array(doc["polygon"])
+    holes = tuple(_ring_array(h) for h in doc.get("holes") or [])
     vertices = np.asarray(route_doc.get("vertices", []), dtype=float).reshape(-1, 2)
     edges = [tuple(int(a) for a in e) for e in route_doc.get("edges", [])]
     representatives = list(route_doc.get("representatives", []))
@@ -625,7 +649,9 @@ def _read_plan(
     if worst_pair is not None and max(worst_pair) >= len(representatives):
         worst_pair = None
 
-    env_map = _environment(polygon) if (show_star_regions or worst_regions is None) else None
+    # star regions are the paper's (simple polygons); a plan with holes has none (issue 19)
+    wanted = show_star_regions or worst_regions is None
+    env_map = _environment(polygon) if wanted and not holes else None
     stars = _star_regions(env_map, reflex) if show_star_regions else []
     regions: list[tuple[str, FloatArray]] = []
     if worst_pair is not None:
@@ -637,6 +663,7 @@ def _read_plan(
         polygon=polygon,
         vertices=vertices,
         edges=edges,
+        holes=holes,
         representatives=representatives,
         cuts=cuts,
         coverage=coverage,
@@ -791,7 +818,7 @@ def _reflex_vertices(canvas: _Canvas, scene: _PlanScene) -> list[str]:
     diamonds = (
         _diamond(
             canvas,
-            scene.polygon[k],
+            scene.points[k],
             4.5,
             class_="reflex-vertex",
             data_index=k,
@@ -800,7 +827,7 @@ def _reflex_vertices(canvas: _Canvas, scene: _PlanScene) -> list[str]:
             stroke_width=canvas.u(1.3),
         )
         for k in scene.reflex
-        if 0 <= k < len(scene.polygon)
+        if 0 <= k < len(scene.points)
     )
     return _group("reflex-vertices", diamonds)
 
@@ -958,7 +985,7 @@ def plan_svg(
         )
     body = [
         '<g id="drawing">',
-        _polygon_element(canvas, scene.polygon),
+        _polygon_element(canvas, scene.polygon, scene.holes),
         *_regions_layer(canvas, scene),
         *cuts,
         *_route_edges(canvas, scene),
@@ -1141,6 +1168,7 @@ def trajectories_svg(
     route: Any = None,
     width: int = 800,
     title: str | None = None,
+    holes: Sequence[Ring | FloatArray] = (),
 ) -> str:
     """An SVG picture of a simulated guard and intruder (SPEC.md section 10).
 
@@ -1164,6 +1192,8 @@ def trajectories_svg(
         Picture width in pixels.
     title
         Title line; by default the step count and whether sight was lost.
+    holes
+        The holes' rings (issue 19), drawn as holes of P.
 
     Returns
     -------
@@ -1204,7 +1234,7 @@ def trajectories_svg(
     canvas = _Canvas.fit(ring, width, footer_rows=rows)
     body = [
         '<g id="drawing">',
-        _polygon_element(canvas, ring),
+        _polygon_element(canvas, ring, [_ring_array(h) for h in holes]),
         *(_route_polylines(canvas, route) if route is not None else []),
         *_path_layer(canvas, "intruder-path", intruder, PALETTE["intruder"], dashed=True),
         *_path_layer(canvas, "guard-path", guard, PALETTE["route"], dashed=False),

@@ -45,6 +45,8 @@ from proute.tracking import DEFAULT_RULE, StepResult, TrackingContext, start_tra
 __all__ = [
     "GUARDS",
     "STRATEGIES",
+    "GameContext",
+    "HoledNavigator",
     "Navigator",
     "SimulationResult",
     "simulate",
@@ -129,6 +131,61 @@ class Navigator:
             if pos.size:
                 out[:, s] = (g.table[:, pos] + lengths[None, :]).min(axis=1)
         return out
+
+
+class HoledNavigator(Navigator):
+    """:class:`Navigator` for P with holes (issue 19): geodesics of the holed environment.
+
+    :class:`~proute.geometry.holes.HoledEnvironment` answers paths and distances itself
+    (its reflex visibility graph over every ring); ``legs_table`` is not used.
+    """
+
+    def __init__(self, env: Any) -> None:
+        self.env = env
+
+    def path(self, a: FloatArray, b: FloatArray) -> FloatArray:
+        """The shortest path from a to b inside P (a first, b last)."""
+        if float(np.hypot(*(b - a))) <= self.env.eps:
+            return np.vstack([a, b])
+        return np.asarray(self.env.geodesic_path(a, b), dtype=float)
+
+    def distances_from(self, x: FloatArray, legs_table: FloatArray, samples: FloatArray) -> Any:
+        """Geodesic distances from x to every sample."""
+        return np.asarray(self.env.geodesic_distances(x[None, :], samples), dtype=float)[0]
+
+    def reflex_to_samples(self, samples: FloatArray) -> FloatArray:
+        """Not needed with holes (:meth:`distances_from` is direct): an empty table."""
+        return np.zeros((0, len(samples)))
+
+
+@dataclass(frozen=True, eq=False)
+class GameContext:
+    """What the simulator needs of a plan of P with holes (issue 19), in place of a
+    :class:`~proute.tracking.TrackingContext` (the paper's tracking is not defined there).
+
+    ``v_prime`` is the plan's certified game speed (``speeds.game.v_conservative``), the
+    default guard speed; only the game's guards (``guard="game"`` and its variants) and
+    the intruders that need no speed table (random waypoints, greedy escape, the margin
+    racer, scripted) run on it.
+    """
+
+    env: Any
+    route: Any
+    intruder_speed: float
+    v_prime: float
+
+    def sees(self, a: Any, b: Any) -> bool:
+        """Line of sight between two points of P."""
+        return bool(self.env.segment_in_polygon(np.asarray(a, float), np.asarray(b, float)))
+
+    @classmethod
+    def from_document(cls, doc: dict[str, Any]) -> GameContext:
+        """The context of a stored plan document with holes."""
+        from proute.document import read_plan
+
+        plan = read_plan(doc)
+        v = ((doc.get("speeds") or {}).get("game") or {}).get("v_conservative")
+        return cls(plan.env, plan.route, plan.intruder_speed, math.inf if v is None else float(v))
 
 
 def _advance(path: FloatArray, budget: float) -> tuple[FloatArray, FloatArray, float]:
@@ -602,6 +659,18 @@ def simulate(
         When Algorithm 3 finds no start (for a scripted start, or after many random ones).
     """
     ctx = _as_context(plan_or_ctx)
+    if isinstance(ctx, GameContext) and not guard.startswith("game"):
+        raise InvalidOption(
+            "a plan of P with holes is tracked by the pursuit game's policy (guard='game'): "
+            "Algorithms 3 and 4 are defined for simple polygons only (issue 19)",
+            field="guard",
+        )
+    if isinstance(ctx, GameContext) and intruder == "worst_pair_shuttle":
+        raise InvalidOption(
+            "intruder 'worst_pair_shuttle' needs the paper's pair table, which a plan of P "
+            "with holes has not",
+            field="intruder",
+        )
     if not (math.isfinite(dt) and dt > 0):
         raise InvalidOption(f"dt must be positive, got {dt}", field="dt")
     if int(steps) < 1:
@@ -661,7 +730,7 @@ def _simulate_game(
             f"guard 'game' needs a finite guard_speed >= 0, got {cap}", field="guard_speed"
         )
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-    nav = Navigator(ctx.env)
+    nav = HoledNavigator(ctx.env) if isinstance(ctx, GameContext) else Navigator(ctx.env)
     agent = _make_intruder(intruder, nav, rng, ctx, script, guard_speed, dt)
     if grid is None:
         grid = build_grid(ctx.env, ctx.route, intruder_speed=ctx.intruder_speed)
@@ -778,9 +847,12 @@ class _Tally:
         )
 
 
-def _as_context(plan_or_ctx: Any) -> TrackingContext:
-    if isinstance(plan_or_ctx, TrackingContext):
+def _as_context(plan_or_ctx: Any) -> Any:
+    """A TrackingContext, or a :class:`GameContext` for a plan document with holes."""
+    if isinstance(plan_or_ctx, (TrackingContext, GameContext)):
         return plan_or_ctx
     if isinstance(plan_or_ctx, dict):
+        if plan_or_ctx.get("holes"):
+            return GameContext.from_document(plan_or_ctx)
         return TrackingContext.from_document(plan_or_ctx)
     return TrackingContext.from_plan(plan_or_ctx)

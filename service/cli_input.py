@@ -23,8 +23,8 @@ def load_polygon(data: Any) -> Any:
 
     Accepts a list of ``[x, y]`` points, a GeoJSON Polygon, a GeoJSON Feature whose
     geometry is a Polygon, a FeatureCollection of one such Feature, or the shared polygons
-    format ``{"vertices": [...], "holes": [...]}`` (holes become GeoJSON holes, which the
-    planner refuses clearly).
+    format ``{"vertices": [...], "holes": [...]}`` (holes become GeoJSON holes, planned as
+    polygons with holes, issue 19).
 
     Raises
     ------

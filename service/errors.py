@@ -108,6 +108,7 @@ class WorkerFailed(ServiceError):
 #: Library codes whose status is not the 422 of their class.
 _STATUS_BY_CODE: dict[str, int] = {
     "no_feasible_start": 409,
+    "holes_need_game_strategy": 409,
 }
 
 #: Library error classes: all client input, hence 4xx.

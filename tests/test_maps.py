@@ -318,10 +318,9 @@ def test_cli_import_then_plan(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert json.loads(capsys.readouterr().out)["polygon"] == doc["polygon"]
 
 
-def test_cli_import_with_holes_is_refused_by_the_planner_clearly(
+def test_cli_import_with_holes_is_planned_as_a_polygon_with_holes(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from proute.errors import InvalidPolygon
     from service.cli import main
     from service.planning import plan_document
 
@@ -331,9 +330,13 @@ def test_cli_import_with_holes_is_refused_by_the_planner_clearly(
     floor = json.loads(captured.out)
     assert len(floor["coordinates"]) == 2
     assert "--fill-holes-below" in captured.err
-    with pytest.raises(InvalidPolygon) as err:
-        plan_document({"polygon": floor, "refine": {"enabled": False}})
-    assert err.value.code == "holes_not_supported"
+    # issue 19: the floor is planned (coverage route, the game's speed), not refused
+    doc = plan_document(
+        {"polygon": floor, "refine": {"enabled": False}, "game": {"grade_reflex": 0, "refine": 0}}
+    )
+    assert len(doc["holes"]) == 1
+    assert doc["coverage"]["complete"]
+    assert doc["speeds"]["v_prime"] is None and doc["speeds"]["v_prime_reason"]
 
 
 def test_cli_import_bad_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -62,8 +62,8 @@ Defaults (issue 19)
     ``speeds.game.grid``, and :func:`grid_options` turns it back into these arguments
     (so a stored plan's grid can be rebuilt as it was solved). Polygons with holes take
     the same defaults: a hole's vertices are reflex vertices of P, so grading refines
-    around holes too; the whole-cell visibility argument below needs P simply connected
-    and must be strengthened for holes before the bound holds there.
+    around holes too, and the whole-cell visibility argument below is strengthened for
+    holes (Visibility).
 Intruder moves
     ``N_C(c)``: every cell meeting the component of ``(c + disc(R_I)) ∩ P`` that holds c.
     That set contains every point reachable from c along a path of length <= R_I inside P
@@ -75,11 +75,14 @@ Intruder moves
 Visibility
     ``sees_centre[g, c]``: sample g sees c's centre (the square's centre when it lies in the
     cell, else a point on the cell's surface). ``sees_cell[g, c]``: g sees every vertex of c.
-    For a cell Q in P (a simple polygon, as P has no holes), seeing every vertex of Q means
+    For a cell Q in P (a simple polygon; holes below), seeing every vertex of Q means
     seeing all of Q: every triangle abc of a triangulation of Q uses vertices of Q, the
     closed triangles gab, gbc, gca have their boundaries in P, hence lie in P as P is simply
     connected, so g sees every point of abc. The same argument shows that two samples of
     one straight route edge that both see all of Q make every point between them see Q.
+    With holes (issue 19) a triangle whose sides lie in P may enclose a hole, so seeing
+    Q whole also asks that no hole lie in the hull of the sample, its neighbours on the
+    sample tree and Q's square (:func:`_hole_free`).
     ``sees_reach[g, c]``: g sees every cell of ``N_C(c)``.
 
 Line of sight is the closed, ``eps``-tolerant predicate of SPEC.md section 0, evaluated
@@ -214,7 +217,9 @@ class _Cones:
     def of(cls, env: Environment) -> _Cones:
         out_dir = env.ends - env.starts
         out_dir = out_dir / np.hypot(out_dir[:, 0], out_dir[:, 1])[:, None]
-        in_dir = -np.roll(out_dir, 1, axis=0)
+        # the edge into vertex k is edge prev_vertex[k] (k - 1 on one ring; ring-aware
+        # with holes, issue 19)
+        in_dir = -out_dir[env.prev_vertex]
         return cls(out_dir, in_dir, cross2(out_dir, in_dir) < -1e-12)
 
     def contains(self, k: IntArray, d: FloatArray, tol: FloatArray) -> BoolArray:
@@ -717,14 +722,96 @@ def _visibility(env: Environment, samples: FloatArray, targets: FloatArray) -> B
 
 
 def _cell_visibility(
-    env: Environment, samples: FloatArray, cells: NDArray[np.object_], centres: FloatArray, h: float
+    env: Environment,
+    samples: FloatArray,
+    cells: NDArray[np.object_],
+    centres: FloatArray,
+    h: float,
+    squares: tuple[FloatArray, FloatArray, IntArray] | None = None,
 ) -> tuple[BoolArray, BoolArray]:
-    """(G, C) tables: sample sees the cell's centre; sample sees every vertex of the cell."""
+    """(G, C) tables: sample sees the cell's centre; sample sees the cell whole.
+
+    Seeing whole is seeing every vertex of the cell (module docstring, Visibility) and,
+    when P has holes, no hole enclosed by the sample, its sample-tree neighbours and the
+    cell's square (:func:`_hole_free`); ``squares`` is then (nominal centres, sides,
+    sample edges).
+    """
     corners, incidence = _cell_vertices(cells, max(env.eps, 1e-12 * h))
     vis = _visibility(env, samples, np.vstack([centres, corners]))
     counts = np.asarray(incidence.sum(axis=1)).ravel()
     seen = (incidence @ vis[:, len(centres) :].T.astype(np.float32)).T
-    return vis[:, : len(centres)], seen >= counts[None, :] - 0.5
+    whole = seen >= counts[None, :] - 0.5
+    holes = _hole_points(env)
+    if len(holes) and squares is not None:
+        whole &= _hole_free(samples, squares[2], squares[0], squares[1], whole, holes, env.eps)
+    return vis[:, : len(centres)], whole
+
+
+def _hole_points(env: Environment) -> FloatArray:
+    """One point inside each hole of P ((0, 2) for a simple polygon)."""
+    interiors = list(env.shape.interiors)
+    if not interiors:
+        return np.zeros((0, 2))
+    return np.asarray(
+        [shapely.get_coordinates(shapely.Polygon(r).point_on_surface())[0] for r in interiors],
+        dtype=float,
+    )
+
+
+def _hole_free(
+    samples: FloatArray,
+    sample_edges: IntArray,
+    nominal: FloatArray,
+    sides: FloatArray,
+    mask: BoolArray,
+    holes: FloatArray,
+    tol: float,
+) -> BoolArray:
+    """(G, C): no hole point in the closed hull of g, g's sample neighbours and c's square.
+
+    Why (issue 19): the triangle argument of the module docstring needs the closed
+    triangles gab (g a sample, ab in the cell) to lie in P once their sides do. With
+    holes, a triangle whose sides lie in P can still enclose a hole; the hole's interior
+    then misses the sides, so the whole hole, and the point of it we test, lies inside
+    the triangle, hence inside the hull of g and the cell's square. The same holds for
+    the triangle s1 s2 p of two adjacent samples of a route edge and a point p of the
+    cell (the argument that every point between two samples sees what both see whole),
+    which is why g's neighbours on the sample tree are in the hull. A hull that contains
+    a hole point without enclosing the hole only makes the test conservative.
+
+    The test is the angular one: q lies outside the hull of a finite set S iff the
+    directions from q to S fit in an open half-plane, i.e. their largest angular gap
+    exceeds pi (a gap of exactly pi, q on the hull's boundary, counts as inside).
+    """
+    g_count, c_count = mask.shape
+    out = mask.copy()
+    nbrs: list[list[int]] = [[g] for g in range(g_count)]
+    for a, b in sample_edges.tolist():
+        nbrs[a].append(b)
+        nbrs[b].append(a)
+    offsets = 0.5 * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=float)
+    squares = nominal[:, None, :] + sides[:, None, None] * offsets[None, :, :]  # (C, 4, 2)
+    lo_sq, hi_sq = squares.min(axis=1), squares.max(axis=1)
+    for g in range(g_count):
+        cols = np.nonzero(mask[g])[0]
+        if cols.size == 0:
+            continue
+        own = samples[nbrs[g]]  # (k, 2)
+        lo = np.minimum(lo_sq[cols], own.min(axis=0)) - tol
+        hi = np.maximum(hi_sq[cols], own.max(axis=0)) + tol
+        for q in holes:
+            near = np.nonzero((lo <= q).all(axis=1) & (hi >= q).all(axis=1))[0]
+            if near.size == 0:
+                continue
+            pts = np.concatenate(
+                [np.broadcast_to(own, (near.size, *own.shape)), squares[cols[near]]], axis=1
+            ) - q  # (m, k + 4, 2)
+            on = (np.abs(pts) <= tol).all(axis=2).any(axis=1)
+            ang = np.sort(np.arctan2(pts[..., 1], pts[..., 0]), axis=1)
+            gaps = np.diff(np.concatenate([ang, ang[:, :1] + 2 * math.pi], axis=1), axis=1)
+            inside = on | (gaps.max(axis=1) <= math.pi + 1e-9)
+            out[g, cols[near[inside]]] = False
+    return out
 
 
 def build_grid(
@@ -829,7 +916,9 @@ def build_grid(
     done: list[tuple[NDArray[np.object_], FloatArray, FloatArray, BoolArray, BoolArray]] = []
     for depth in range(max_split + 1):
         centres = _cell_centres(cells, nominal)
-        sees_centre, sees_cell = _cell_visibility(env, samples, cells, centres, h)
+        sees_centre, sees_cell = _cell_visibility(
+            env, samples, cells, centres, h, (nominal, sides, sample_edges)
+        )
         seen = sees_cell.any(axis=0) | (depth == max_split)
         if depth < min(grade_reflex, max_split):
             seen &= ~_near_reflex(env, nominal, sides)
@@ -861,7 +950,9 @@ def build_grid(
             env, cells[split], nominal[split], sides[split], h
         )
         new_centres = _cell_centres(new_cells, new_nominal)
-        new_sc, new_cell = _cell_visibility(env, samples, new_cells, new_centres, h)
+        new_sc, new_cell = _cell_visibility(
+            env, samples, new_cells, new_centres, h, (new_nominal, new_sides, sample_edges)
+        )
         cells = np.concatenate([cells[~split], new_cells])
         nominal = np.vstack([nominal[~split], new_nominal])
         sides = np.concatenate([sides[~split], new_sides])

@@ -94,6 +94,15 @@ async def _track(body: TrackRequest, cache: ContextCache, signer: StateSigner) -
     entry = await cache.get(body.plan_id, with_context=False)  # 404 first
     if body.strategy == "game":
         return await _track_game(body, entry.document, cache, signer)
+    if entry.document.get("holes"):
+        # issue 19: Algorithms 3 and 4 are the paper's, for simple polygons only
+        raise InvalidOption(
+            f'plan {body.plan_id} is of a polygon with holes: the paper\'s tracking '
+            '(Algorithms 3 and 4) is defined for simple polygons only; use strategy "game" '
+            "(the pursuit game's policy, whose speed the plan certifies)",
+            code="holes_need_game_strategy",
+            field="strategy",
+        )
     library_state = None if body.state is None else signer.verify(body.plan_id, body.state)
     tracking = _tracking_module()
     if entry.context is None:

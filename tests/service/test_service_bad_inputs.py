@@ -65,9 +65,18 @@ def _ring(n: int) -> list[list[float]]:
 
 BOWTIE = [[0, 0], [10, 10], [10, 0], [0, 10]]
 TOUCHING = [[0, 0], [10, 0], [10, 10], [5, 0], [0, 10]]  # vertex 3 lies on edge 0
-HOLE = {
+# issue 19: holes are planned; a hole outside the outer ring is refused, naming the defect
+HOLE_OUTSIDE = {
     "type": "Polygon",
-    "coordinates": [[[0, 0], [10, 0], [10, 10], [0, 10]], [[4, 4], [6, 4], [6, 6], [4, 6]]],
+    "coordinates": [[[0, 0], [10, 0], [10, 10], [0, 10]], [[14, 4], [16, 4], [16, 6], [14, 6]]],
+}
+HOLES_OVERLAP = {
+    "type": "Polygon",
+    "coordinates": [
+        [[0, 0], [10, 0], [10, 10], [0, 10]],
+        [[2, 2], [5, 2], [5, 5], [2, 5]],
+        [[4, 4], [7, 4], [7, 7], [4, 7]],
+    ],
 }
 
 CASES = [
@@ -132,7 +141,8 @@ CASES = [
         "duplicate_vertex",
         _json({"polygon": [[0, 0], [10, 0], [10, 10], [10, 0], [0, 10]]}),
     ),
-    Bad("holes", "POST", "/plan", 422, "holes_not_supported", _json({"polygon": HOLE})),
+    Bad("hole_outside", "POST", "/plan", 422, "hole_outside", _json({"polygon": HOLE_OUTSIDE})),
+    Bad("holes_overlap", "POST", "/plan", 422, "holes_overlap", _json({"polygon": HOLES_OVERLAP})),
     Bad(
         "geojson_wrong_type",
         "POST",

@@ -1,0 +1,428 @@
+"""A route for a polygon with holes: exact visibility coverage and a geodesic tree (issue 19).
+
+The paper (SPEC.md) restricts itself to simple polygons: with holes a cut from a hole's
+vertex does not split P, so essential cuts, pockets and the speed bound v' of SPEC.md
+section 7 are not defined. What carries over is what a route has to do: every point of P
+must be seen from it. This module builds such a route; its speed is the pursuit game's
+(:mod:`proute.game`), which never needed P simply connected.
+
+Algorithm (:func:`coverage_route`)
+----------------------------------
+1. **Candidates** (seeded): the centroid of every triangle of a constrained Delaunay
+   triangulation of P (a triangle is convex and lies in P, so its centroid sees it whole:
+   together they are a complete cover, which makes step 2 always succeed), a point just
+   inside P at every reflex vertex (offset along the interior bisector: reflex vertices
+   are where art-gallery guards pay off), and ``random_candidates`` uniform points of P.
+2. **Greedy set cover by area**: repeatedly take the candidate whose exact visibility
+   polygon (triangular expansion, :meth:`HoledEnvironment.visibility_polygon`) adds the
+   most uncovered area, until what is left is at most ``area_tolerance`` times the area of
+   P. Gains only shrink as the cover grows (submodular), so a candidate's last gain is an
+   upper bound and only the top of a heap is re-evaluated (lazy greedy).
+3. **Connection**: a minimum spanning tree of the chosen guards under geodesic distance
+   in P, each tree edge realised by its geodesic path. The paths bend at reflex vertices;
+   a bend is moved ``bend_offset`` times diam(P) into P along the interior bisector when
+   both of its legs stay in P (a route along the boundary is valid but gives the game's
+   samples no clearance), else it stays on the vertex.
+4. **One tree**: paths may share bends, so the union of their pieces is a graph; the route
+   is its minimum spanning tree (by length), with leaves that are not guards cut.
+5. **Certificate**: the union of the visibility polygons of the final route's vertices is
+   recomputed and its uncovered area reported (:attr:`CoverageRoute.uncovered_area`); the
+   guards are route vertices, so it is at most the tolerance of step 2.
+
+Decision: the route is a tree, not a graph with cycles (issue 19 allows cycles "where a
+tree cannot keep the intruder in view"). The pursuit game's discretisation is built on a
+sample *tree* (:class:`proute.game.grid.GameGrid`: safe-set components follow the sample
+tree's parent pointers, the policy's walks are tree paths), and its certified speed is a
+valid speed for any route it is solved on; a tree round a pillar is certified with a
+finite speed wherever the game finds one (bench/holes.py measures how often). Cycles would
+need graph paths in the game's components and policy: left for an issue.
+
+Every loop is bounded: ``max_guards`` guards, the candidate list, ``max_rounds`` rounds of
+fallback candidates, and a deadline (``time_limit_s``).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
+
+from proute.errors import InvalidOption, PlannerExhausted
+from proute.route import Route
+
+__all__ = ["CoverageOptions", "CoverageRoute", "coverage_route", "uncovered_area"]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class CoverageOptions:
+    """Options of :func:`coverage_route` (module docstring).
+
+    Attributes
+    ----------
+    random_candidates
+        Uniform random candidate viewpoints in P (besides triangle centroids and points at
+        reflex vertices).
+    area_tolerance
+        The cover stops when the uncovered area is at most this share of area(P).
+    bend_offset
+        A path's bend at a reflex vertex moves this share of diam(P) into P.
+    max_guards
+        Upper bound on the number of guards.
+    max_rounds
+        Rounds of fallback candidates (points of what is still uncovered) when the
+        candidate list is used up before the cover is complete.
+    time_limit_s
+        Wall-clock bound of the whole construction.
+    """
+
+    random_candidates: int = 64
+    area_tolerance: float = 1e-9
+    bend_offset: float = 1e-3
+    max_guards: int = 500
+    max_rounds: int = 3
+    time_limit_s: float = 60.0
+
+    def __post_init__(self) -> None:
+        checks = (
+            ("random_candidates", 0 <= self.random_candidates <= 100_000),
+            ("area_tolerance", 0 < self.area_tolerance < 1),
+            ("bend_offset", 0 <= self.bend_offset < 0.1),
+            ("max_guards", 1 <= self.max_guards <= 100_000),
+            ("max_rounds", 0 <= self.max_rounds <= 100),
+            ("time_limit_s", math.isfinite(self.time_limit_s) and self.time_limit_s > 0),
+        )
+        for name, ok in checks:
+            if not ok:
+                raise InvalidOption(
+                    f"coverage option {name}={getattr(self, name)!r} is out of range",
+                    field=name,
+                )
+
+
+@dataclass(frozen=True, eq=False)
+class CoverageRoute:
+    """A covering route of P with holes and how it was found.
+
+    Attributes
+    ----------
+    route
+        The tree (no coverage points, no representatives: those are the paper's).
+    guards
+        Indices in ``route.vertices`` of the cover's guards.
+    uncovered_area
+        Area of P not seen from any route vertex (the certificate; <= the tolerance).
+    area
+        area(P).
+    candidates
+        Candidate viewpoints considered.
+    seconds
+        Wall-clock time.
+    """
+
+    route: Route
+    guards: tuple[int, ...]
+    uncovered_area: float
+    area: float
+    candidates: int
+    seconds: float
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The plan document's ``coverage`` section (docs/api.md)."""
+        return {
+            "method": "visibility_cover",
+            "guards": list(self.guards),
+            "candidates": self.candidates,
+            "uncovered_area": self.uncovered_area,
+            "uncovered_share": self.uncovered_area / self.area if self.area > 0 else 0.0,
+            "complete": True,
+        }
+
+
+# ------------------------------------------------------------------------ candidates
+def _triangle_centroids(shape: shapely.Polygon) -> FloatArray:
+    """Centroids of a constrained Delaunay triangulation of P (each sees its triangle)."""
+    parts = shapely.get_parts(shapely.constrained_delaunay_triangles(shape))
+    if len(parts) == 0:
+        return np.zeros((0, 2))
+    rings = [np.asarray(p.exterior.coords)[:3] for p in parts]
+    return np.asarray([r.mean(axis=0) for r in rings], dtype=float)
+
+
+def _bisector_points(env: Any, vertices: IntArray, offset: float) -> FloatArray:
+    """``v + offset * u`` for reflex vertices v, u the unit interior bisector at v."""
+    if len(vertices) == 0 or offset <= 0:
+        return np.zeros((0, 2))
+    v = env.vertices[vertices]
+    a = env.vertices[env.prev_vertex[vertices]] - v
+    b = env.vertices[env.next_vertex[vertices]] - v
+    a /= np.hypot(a[:, 0], a[:, 1])[:, None]
+    b /= np.hypot(b[:, 0], b[:, 1])[:, None]
+    # interior angle > pi at a reflex vertex: the interior bisector is -(a + b)
+    u = -(a + b)
+    norm = np.hypot(u[:, 0], u[:, 1])
+    flat = norm < 1e-12
+    # a straight angle: the interior normal of the outgoing edge (P on its left)
+    u[flat] = np.stack([-b[flat, 1], b[flat, 0]], axis=1)
+    norm[flat] = 1.0
+    return np.asarray(v + offset * u / norm[:, None], dtype=float)
+
+
+def _random_points(env: Any, count: int, rng: np.random.Generator) -> FloatArray:
+    """``count`` uniform points of P (rejection in the bounding box, bounded tries)."""
+    if count == 0:
+        return np.zeros((0, 2))
+    x0, y0, x1, y1 = env.bounds
+    fill = max(env.area / max((x1 - x0) * (y1 - y0), 1e-300), 1e-3)
+    out: list[FloatArray] = []
+    have = 0
+    for _ in range(20):
+        batch = rng.uniform((x0, y0), (x1, y1), size=(int(2 * count / fill) + 8, 2))
+        keep = batch[env.contains(batch)]
+        out.append(keep)
+        have += len(keep)
+        if have >= count:
+            break
+    pts = np.vstack(out) if out else np.zeros((0, 2))
+    return np.asarray(pts[:count], dtype=float)
+
+
+def _candidates(env: Any, options: CoverageOptions, rng: np.random.Generator) -> FloatArray:
+    reflex = np.asarray(env.reflex_vertices, dtype=np.int64)
+    near = _bisector_points(env, reflex, options.bend_offset * env.diam)
+    if len(near):
+        near = near[env.contains(near)]
+    pts = np.vstack(
+        [
+            _triangle_centroids(env.shape),
+            near,
+            _random_points(env, options.random_candidates, rng),
+        ]
+    )
+    return np.asarray(pts, dtype=float)
+
+
+# ---------------------------------------------------------------------------- cover
+def _visibility(env: Any, point: FloatArray) -> shapely.Polygon:
+    return shapely.make_valid(env.visibility_shape(point))
+
+
+def uncovered_area(env: Any, points: FloatArray) -> float:
+    """Area of P not seen from any of ``points`` (exact visibility polygons, shapely union)."""
+    if len(points) == 0:
+        return float(env.area)
+    seen = shapely.union_all([_visibility(env, p) for p in points])
+    return float(shapely.difference(env.shape, seen).area)
+
+
+def _greedy_cover(
+    env: Any, candidates: FloatArray, options: CoverageOptions, deadline: float
+) -> list[FloatArray]:
+    """Guards chosen by lazy greedy set cover of P's area (module docstring, step 2)."""
+    target = options.area_tolerance * env.area
+    uncovered = env.shape
+    guards: list[FloatArray] = []
+    pool = list(candidates)
+    rounds = 0
+    while True:
+        vis = [_visibility(env, p) for p in pool]
+        heap = [(-float(v.area), k) for k, v in enumerate(vis)]
+        heapq.heapify(heap)
+        while heap and uncovered.area > target:
+            if len(guards) >= options.max_guards:
+                raise PlannerExhausted(
+                    f"the visibility cover needs more than max_guards={options.max_guards} "
+                    f"guards ({uncovered.area / env.area:.3g} of P still unseen)",
+                    code="coverage_exhausted",
+                )
+            if time.perf_counter() > deadline:
+                raise PlannerExhausted(
+                    f"the visibility cover ran out of its {options.time_limit_s:g} s "
+                    f"({uncovered.area / env.area:.3g} of P still unseen, "
+                    f"{len(guards)} guards)",
+                    code="coverage_exhausted",
+                )
+            bound, k = heapq.heappop(heap)
+            gain = float(shapely.intersection(vis[k], uncovered).area)
+            if gain <= 0.5 * target:
+                continue
+            if heap and gain < -heap[0][0]:
+                heapq.heappush(heap, (-gain, k))
+                continue
+            guards.append(np.asarray(pool[k], dtype=float))
+            uncovered = shapely.difference(uncovered, vis[k])
+        if uncovered.area <= target:
+            return guards
+        rounds += 1
+        if rounds > options.max_rounds:
+            raise PlannerExhausted(
+                f"the visibility cover stopped with {uncovered.area / env.area:.3g} of P "
+                f"unseen after {options.max_rounds} rounds of fallback candidates",
+                code="coverage_exhausted",
+            )
+        # fallback: a point of every uncovered piece sees a neighbourhood of itself
+        pieces = [p for p in shapely.get_parts(uncovered) if p.area > 0.5 * target]
+        pool = [np.asarray(shapely.get_coordinates(p.point_on_surface())[0]) for p in pieces]
+        pool = [p for p in pool if env.contains_point(p)]
+        if not pool:
+            raise PlannerExhausted(
+                "the visibility cover has unseen pieces without a point inside P",
+                code="coverage_exhausted",
+            )
+
+
+# ------------------------------------------------------------------------ connection
+def _offset_bends(env: Any, path: FloatArray, offset: float) -> FloatArray:
+    """Move interior bends of a geodesic path into P when both legs stay in P (step 3)."""
+    if len(path) <= 2 or offset <= 0:
+        return path
+    out = path.copy()
+    reflex = np.asarray(env.reflex_vertices, dtype=np.int64)
+    rv = env.vertices[reflex]
+    for k in range(1, len(path) - 1):
+        d = np.hypot(rv[:, 0] - path[k, 0], rv[:, 1] - path[k, 1])
+        j = int(np.argmin(d)) if len(d) else -1
+        if j < 0 or d[j] > env.eps:
+            continue
+        moved = _bisector_points(env, reflex[j : j + 1], offset)[0]
+        legs_a = np.stack([out[k - 1], moved])
+        legs_b = np.stack([moved, path[k + 1]])
+        if env.contains_point(moved) and bool(
+            env.segments_in_polygon(np.stack([legs_a[0], legs_b[0]]), np.stack([legs_a[1], legs_b[1]])).all()
+        ):
+            out[k] = moved
+    return out
+
+
+def _tree_of_pieces(
+    points: FloatArray, pieces: list[tuple[int, int]], keep: set[int]
+) -> tuple[FloatArray, IntArray, dict[int, int]]:
+    """Minimum spanning tree of the pieces' graph, leaves outside ``keep`` cut (step 4).
+
+    Returns the tree's vertices, edges and the map old vertex index -> new index.
+    """
+    n = len(points)
+    if not pieces:
+        only = sorted(keep)[:1]
+        return points[only], np.zeros((0, 2), dtype=np.int64), {only[0]: 0} if only else {}
+    a = np.array([p[0] for p in pieces], dtype=np.int64)
+    b = np.array([p[1] for p in pieces], dtype=np.int64)
+    w = np.hypot(*(points[a] - points[b]).T) + 1e-300  # csgraph drops explicit zeros
+    graph = coo_matrix((w, (a, b)), shape=(n, n)).tocsr()
+    mst = minimum_spanning_tree(graph + graph.T).tocoo()
+    edges = {(min(i, j), max(i, j)) for i, j in zip(mst.row.tolist(), mst.col.tolist(), strict=True)}
+    # cut leaves that are not guards, repeatedly (bounded: each pass removes >= 1 vertex)
+    for _ in range(n):
+        degree: dict[int, int] = {}
+        for i, j in edges:
+            degree[i] = degree.get(i, 0) + 1
+            degree[j] = degree.get(j, 0) + 1
+        leaves = {v for v, d in degree.items() if d == 1 and v not in keep}
+        if not leaves:
+            break
+        edges = {e for e in edges if e[0] not in leaves and e[1] not in leaves}
+    used = sorted({v for e in edges for v in e} | keep)
+    index = {v: k for k, v in enumerate(used)}
+    tree_edges = np.array(sorted((index[i], index[j]) for i, j in edges), dtype=np.int64)
+    return points[used], tree_edges.reshape(-1, 2), index
+
+
+def _connect(env: Any, guards: FloatArray, offset: float) -> tuple[FloatArray, IntArray, list[int]]:
+    """The guards joined by a geodesic minimum spanning tree (module docstring, 3-4)."""
+    k = len(guards)
+    if k == 1:
+        return guards.copy(), np.zeros((0, 2), dtype=np.int64), [0]
+    dist = np.asarray(env.geodesic_distances(guards, guards), dtype=float)
+    if not np.isfinite(dist).all():
+        raise PlannerExhausted(
+            "two guards of the cover have no path between them in P", code="coverage_exhausted"
+        )
+    mst = minimum_spanning_tree(np.maximum(dist, 1e-300) * (1 - np.eye(k))).tocoo()
+    keys: dict[tuple[int, int], int] = {}
+    points: list[FloatArray] = []
+
+    def vertex(p: FloatArray) -> int:
+        key = (round(float(p[0]) / env.eps), round(float(p[1]) / env.eps))
+        if key not in keys:
+            keys[key] = len(points)
+            points.append(np.asarray(p, dtype=float))
+        return keys[key]
+
+    guard_ids = [vertex(g) for g in guards]
+    pieces: set[tuple[int, int]] = set()
+    for i, j in sorted(zip(mst.row.tolist(), mst.col.tolist(), strict=True)):
+        path = _offset_bends(env, np.asarray(env.geodesic_path(guards[i], guards[j]), dtype=float), offset)
+        ids = [vertex(p) for p in path]
+        ids[0], ids[-1] = guard_ids[i], guard_ids[j]
+        for a, b in zip(ids[:-1], ids[1:], strict=True):
+            if a != b:
+                pieces.add((min(a, b), max(a, b)))
+    pts = np.asarray(points, dtype=float)
+    verts, edges, index = _tree_of_pieces(pts, sorted(pieces), set(guard_ids))
+    n_comp, _ = connected_components(
+        coo_matrix(
+            (np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(len(verts), len(verts))
+        ),
+        directed=False,
+    )
+    if n_comp != 1:
+        raise PlannerExhausted(
+            f"the guards' paths do not join into one tree ({n_comp} parts)",
+            code="coverage_exhausted",
+        )
+    return verts, edges, sorted({index[g] for g in guard_ids})
+
+
+def coverage_route(
+    env: Any, *, seed: int | None = None, options: CoverageOptions | None = None
+) -> CoverageRoute:
+    """A tree route in P from whose vertices every point of P is seen (module docstring).
+
+    Parameters
+    ----------
+    env
+        A :class:`proute.geometry.holes.HoledEnvironment` (anything with its interface).
+    seed
+        Seed of the random candidates (the same seed gives the same route).
+    options
+        :class:`CoverageOptions`.
+
+    Returns
+    -------
+    CoverageRoute
+
+    Raises
+    ------
+    PlannerExhausted
+        ``coverage_exhausted``: the cover or the connection ran out of a bound.
+    """
+    started = time.perf_counter()
+    options = options or CoverageOptions()
+    deadline = started + options.time_limit_s
+    rng = np.random.default_rng(seed)
+    candidates = _candidates(env, options, rng)
+    guards = np.asarray(_greedy_cover(env, candidates, options, deadline), dtype=float)
+    verts, edges, guard_ids = _connect(env, guards, options.bend_offset * env.diam)
+    route = Route(verts, edges)
+    if len(edges) and not bool(env.segments_in_polygon(verts[edges[:, 0]], verts[edges[:, 1]]).all()):
+        raise PlannerExhausted("a route edge leaves P (geodesic path)", code="coverage_exhausted")
+    left = uncovered_area(env, verts)
+    return CoverageRoute(
+        route=route,
+        guards=tuple(guard_ids),
+        uncovered_area=left,
+        area=float(env.area),
+        candidates=len(candidates),
+        seconds=time.perf_counter() - started,
+    )
