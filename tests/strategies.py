@@ -26,12 +26,15 @@ from hypothesis import reject
 from hypothesis import strategies as st
 
 __all__ = [
+    "HoledVertices",
     "Vertices",
+    "holed_polygons",
     "is_simple",
     "near_degenerate_polygons",
     "orthogonal_polygons",
     "points_in",
     "radial_polygons",
+    "random_holed_polygon",
     "sample_points",
     "simple_polygons",
     "with_collinear_vertices",
@@ -286,9 +289,14 @@ def simple_polygons() -> st.SearchStrategy[Vertices]:
     )
 
 
-def _triangles(vertices: Sequence[Sequence[float]]) -> tuple[np.ndarray, np.ndarray]:
-    """Triangles of a constrained Delaunay triangulation of P, (t, 3, 2), and areas."""
-    poly = shapely.Polygon(vertices)
+def _triangles(
+    vertices: Sequence[Sequence[float]] | shapely.Polygon,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles of a constrained Delaunay triangulation of P, (t, 3, 2), and areas.
+
+    ``vertices`` may be a shapely Polygon, holes included (issue 19).
+    """
+    poly = vertices if isinstance(vertices, shapely.Polygon) else shapely.Polygon(vertices)
     tris = shapely.get_parts(shapely.constrained_delaunay_triangles(poly))
     coords = np.array([np.asarray(t.exterior.coords)[:3] for t in tris])
     areas = np.array([t.area for t in tris])
@@ -296,9 +304,12 @@ def _triangles(vertices: Sequence[Sequence[float]]) -> tuple[np.ndarray, np.ndar
 
 
 def sample_points(
-    vertices: Sequence[Sequence[float]], count: int, rng: np.random.Generator
+    vertices: Sequence[Sequence[float]] | shapely.Polygon, count: int, rng: np.random.Generator
 ) -> np.ndarray:
-    """``count`` points uniform in the closed polygon, shape (count, 2)."""
+    """``count`` points uniform in the closed polygon, shape (count, 2).
+
+    ``vertices`` may be a shapely Polygon, holes included (issue 19).
+    """
     coords, areas = _triangles(vertices)
     idx = rng.choice(len(areas), size=count, p=areas / areas.sum())
     r1, r2 = rng.random(count), rng.random(count)
@@ -328,3 +339,112 @@ def points_in(vertices: Sequence[Sequence[float]]) -> st.SearchStrategy[list[flo
 
 #: Type of a polygon-to-strategy function (for parametrising tests over strategies).
 PolygonStrategy = Callable[[], st.SearchStrategy[Vertices]]
+
+
+# ------------------------------------------------------------ polygons with holes
+#: A polygon with holes in the shared files' form: ``{"vertices": outer, "holes": [...]}``.
+HoledVertices = dict[str, list[list[list[float]]] | list[list[float]]]
+
+
+def _hole_shape(
+    kind: str, centre: np.ndarray, radius: float, angles: Sequence[float]
+) -> shapely.Polygon:
+    """A small hole: a convex polygon on a circle, an axis-aligned box or an L (not convex)."""
+    cx, cy = float(centre[0]), float(centre[1])
+    if kind == "convex":
+        pts = [(cx + radius * math.cos(a), cy + radius * math.sin(a)) for a in angles]
+        return shapely.Polygon(pts)
+    if kind == "box":
+        return shapely.box(cx - radius, cy - 0.6 * radius, cx + radius, cy + 0.6 * radius)
+    r, h = radius, 0.5 * radius
+    return shapely.Polygon(
+        [(cx - r, cy - r), (cx + r, cy - r), (cx + r, cy - h), (cx - h, cy - h), (cx - h, cy + r),
+         (cx - r, cy + r)]
+    )  # fmt: skip
+
+
+def _place_holes(
+    outer: shapely.Polygon, candidates: Sequence[shapely.Polygon], gap: float
+) -> list[shapely.Polygon]:
+    """The candidates that fit: inside the outer ring and apart from the earlier ones by gap."""
+    inner = outer.buffer(-gap)
+    placed: list[shapely.Polygon] = []
+    for hole in candidates:
+        if not hole.is_valid or not inner.contains(hole):
+            continue
+        if any(hole.distance(other) <= gap for other in placed):
+            continue
+        placed.append(hole)
+    return placed
+
+
+def _as_holed(outer: Sequence[Sequence[float]], holes: Sequence[shapely.Polygon]) -> HoledVertices:
+    return {
+        "vertices": [[float(x), float(y)] for x, y in outer],
+        "holes": [[[float(x), float(y)] for x, y in h.exterior.coords[:-1]] for h in holes],
+    }
+
+
+def random_holed_polygon(
+    rng: np.random.Generator, *, n_outer: int = 16, n_holes: int = 4, orthogonal: bool = False
+) -> HoledVertices:
+    """A random polygon with holes (issue 19), seeded: a simple outer ring and small holes.
+
+    ``orthogonal=False``: a radial outer ring (radii 0.55-1) and holes that are convex
+    polygons, axis-aligned boxes or L shapes (the L's reflex corner is a convex vertex of
+    P). ``orthogonal=True``: a staircase outer ring on the integer grid and integer boxes
+    as holes, so rays through vertices run along walls and hole sides (degenerate on
+    purpose). Holes keep ``1e-2 * diam`` from the outer ring and from each other; up to
+    ``n_holes`` are placed (fewer if they do not fit after ``8 * n_holes`` tries).
+    """
+    if orthogonal:
+        width, height = int(rng.integers(8, 13)), int(rng.integers(6, 10))
+        steps = int(rng.integers(1, 4))
+        outer_pts = [(0.0, 0.0), (float(width), 0.0)]
+        x, y = float(width), 0.0
+        for _ in range(steps):  # a staircase down the right side, from the top
+            y = min(float(height), y + float(rng.integers(1, 3)))
+            outer_pts.append((x, y))
+            x -= float(rng.integers(1, 3))
+            outer_pts.append((x, y))
+        outer_pts += [(x, float(height)), (0.0, float(height))]
+        outer = shapely.Polygon(outer_pts).simplify(0.0)
+        candidates = []
+        for _ in range(8 * n_holes):
+            x0, y0 = int(rng.integers(1, width - 1)), int(rng.integers(1, height - 1))
+            w, h = int(rng.integers(1, 3)), int(rng.integers(1, 3))
+            candidates.append(shapely.box(x0, y0, x0 + w, y0 + h))
+        holes = _place_holes(outer, candidates, 0.5)[:n_holes]
+        ring = shapely.geometry.polygon.orient(outer, 1.0).exterior.coords[:-1]
+        return _as_holed(ring, holes)
+    gaps = rng.uniform(1.0, 2.5, n_outer)
+    angles = np.cumsum(gaps) / gaps.sum() * 2.0 * math.pi
+    radii = rng.uniform(0.55, 1.0, n_outer)
+    ring = np.column_stack([radii * np.cos(angles), radii * np.sin(angles)])
+    outer = shapely.Polygon(ring)
+    candidates = []
+    for _ in range(8 * n_holes):
+        kind = str(rng.choice(["convex", "box", "ell"]))
+        hole_angles = np.sort(rng.uniform(0.0, 2.0 * math.pi, int(rng.integers(3, 7))))
+        candidates.append(
+            _hole_shape(
+                kind, rng.uniform(-0.7, 0.7, 2), float(rng.uniform(0.05, 0.15)), hole_angles
+            )
+        )
+    holes = _place_holes(outer, candidates, 2e-2)[:n_holes]
+    return _as_holed(ring.tolist(), holes)
+
+
+@st.composite
+def holed_polygons(draw: st.DrawFn) -> HoledVertices:
+    """Hypothesis strategy of :func:`random_holed_polygon` (seed, sizes, kind drawn)."""
+    seed = draw(st.integers(0, 2**32 - 1))
+    orthogonal = draw(st.booleans())
+    n_outer = draw(st.integers(6, 20))
+    n_holes = draw(st.integers(1, 5))
+    out = random_holed_polygon(
+        np.random.default_rng(seed), n_outer=n_outer, n_holes=n_holes, orthogonal=orthogonal
+    )
+    if not out["holes"]:
+        reject()
+    return out

@@ -119,6 +119,30 @@ class Boundary:
     def __repr__(self) -> str:
         return f"{type(self).__name__}(n={self.n}, reflex={len(self.reflex_vertices)})"
 
+    # ------------------------------------------------------------------ rings
+    @cached_property
+    def rings(self) -> tuple[tuple[int, int], ...]:
+        """``(start, stop)`` index range of each ring: one, the outer ring ``(0, n)``.
+
+        The ring layout of :class:`proute.geometry.holes.HoledEnvironment` (issue 19),
+        so that code shared with polygons with holes reads it from either.
+        """
+        return ((0, self.n),)
+
+    @cached_property
+    def next_vertex(self) -> NDArray[np.int64]:
+        """(n,) the successor of each vertex on its ring: ``(k + 1) % n`` (issue 19)."""
+        out = (np.arange(self.n, dtype=np.int64) + 1) % self.n
+        out.setflags(write=False)
+        return out
+
+    @cached_property
+    def prev_vertex(self) -> NDArray[np.int64]:
+        """(n,) the predecessor of each vertex on its ring: ``(k - 1) % n`` (issue 19)."""
+        out = (np.arange(self.n, dtype=np.int64) - 1) % self.n
+        out.setflags(write=False)
+        return out
+
     # ------------------------------------------------------------------ predicates
     @cached_property
     def shape(self) -> shapely.Polygon:

@@ -143,7 +143,7 @@ class Environment(Boundary):
 
     # ------------------------------------------------------- visibility, shadows (§3-4)
     @cached_property
-    def visibility_index(self) -> VisibilityIndex:
+    def visibility_index(self) -> VisibilityIndex[Boundary]:
         """Triangulation and per-vertex Vis cache for visibility queries (SPEC.md 3)."""
         return VisibilityIndex.build(self)
 

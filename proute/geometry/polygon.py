@@ -17,7 +17,13 @@ from shapely.ops import nearest_points
 
 from proute.errors import InvalidPolygon
 
-__all__ = ["MAX_ABS_COORDINATE", "normalize_polygon", "signed_area"]
+__all__ = [
+    "MAX_ABS_COORDINATE",
+    "as_ring_array",
+    "normalize_polygon",
+    "normalize_ring_array",
+    "signed_area",
+]
 
 #: Coordinates beyond this magnitude are refused: with eps = 1e-9 diam, float64 keeps
 #: about 6 significant digits of slack only up to here.
@@ -40,6 +46,17 @@ def _as_array(vertices: Any) -> NDArray[np.float64]:
                 holes=len(rings) - 1,
             )
         vertices = rings[0] if rings else []
+    return as_ring_array(vertices)
+
+
+def as_ring_array(vertices: Any) -> NDArray[np.float64]:
+    """One ring's ``[x, y]`` pairs as an (m, 2) float array, or ``malformed``.
+
+    Raises
+    ------
+    InvalidPolygon
+        ``malformed`` when the input is not a list of number pairs.
+    """
     try:
         arr = np.asarray(vertices, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -176,7 +193,30 @@ def normalize_polygon(vertices: Sequence[Sequence[float]] | Any) -> NDArray[np.f
         ``huge_coordinates``, ``duplicate_vertex``, ``zero_area``,
         ``self_intersection``, ``holes_not_supported``.
     """
-    arr = _as_array(vertices)
+    return normalize_ring_array(_as_array(vertices))
+
+
+def normalize_ring_array(arr: NDArray[np.float64], eps: float | None = None) -> NDArray[np.float64]:
+    """The checks of :func:`normalize_polygon` on one ring given as an (m, 2) array.
+
+    Parameters
+    ----------
+    arr
+        (m, 2) float array (a closing vertex equal to the first is dropped).
+    eps
+        Length tolerance of the checks; ``None`` for the ring's own ``1e-9 * diam``
+        (:func:`normalize_polygon`). A hole is checked with its polygon's eps (issue 19).
+
+    Returns
+    -------
+    (k, 2) float64 array, counter-clockwise, read-only.
+
+    Raises
+    ------
+    InvalidPolygon
+        As :func:`normalize_polygon` (every code but ``malformed`` and
+        ``holes_not_supported``).
+    """
     _check_values(arr)
     if len(arr) >= 2 and np.array_equal(arr[0], arr[-1]):
         arr = arr[:-1]
@@ -187,7 +227,8 @@ def normalize_polygon(vertices: Sequence[Sequence[float]] | Any) -> NDArray[np.f
             count=len(arr),
         )
     diam = float(np.hypot(*(arr.max(axis=0) - arr.min(axis=0))))
-    eps = 1e-9 * diam
+    if eps is None:
+        eps = 1e-9 * diam
     _check_duplicates(arr, eps)
     area = signed_area(arr)
     degenerate = abs(area) <= 1e-12 * diam * diam

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Generic, Protocol, TypeVar
 
 import numpy as np
 import shapely
@@ -45,8 +45,10 @@ from proute.geometry.sight import segments_from
 
 __all__ = [
     "HasVisibilityIndex",
+    "RingBoundary",
     "VisibilityIndex",
     "grown_visibility_polygon",
+    "index_visibility_polygon",
     "star_region_contains",
     "star_region_ring",
     "vertex_seen_by",
@@ -60,20 +62,63 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 
+class RingBoundary(Protocol):
+    """What the triangular expansion reads of a polygon, with or without holes (issue 19).
+
+    :class:`~proute.geometry.core.Boundary` (one ring) and
+    :class:`~proute.geometry.holes.HoledEnvironment` (outer ring CCW, then each hole
+    CW: P on the left of every edge) are ones.
+    """
+
+    @property
+    def vertices(self) -> FloatArray:
+        """(n, 2) every ring's vertices, concatenated."""
+        ...
+
+    @property
+    def n(self) -> int:
+        """The number of vertices."""
+        ...
+
+    @property
+    def eps(self) -> float:
+        """The length tolerance of SPEC.md section 0."""
+        ...
+
+    @property
+    def rings(self) -> tuple[tuple[int, int], ...]:
+        """``(start, stop)`` index range of each ring, outer ring first."""
+        ...
+
+    @property
+    def next_vertex(self) -> NDArray[np.int64]:
+        """(n,) the successor of each vertex on its ring."""
+        ...
+
+    @property
+    def prev_vertex(self) -> NDArray[np.int64]:
+        """(n,) the predecessor of each vertex on its ring."""
+        ...
+
+
+#: The polygon type an index was built for.
+B = TypeVar("B", bound=RingBoundary)
+
+
 @dataclass(frozen=True, eq=False)
-class VisibilityIndex:
+class VisibilityIndex(Generic[B]):
     """Per-polygon data for visibility queries (computed once, cached on the Environment).
 
     Attributes
     ----------
     boundary
-        The polygon (the frozen core) the index was built for.
+        The polygon (the frozen core, or a polygon with holes) the index was built for.
     triangles
         (t, 3) vertex indices of a triangulation of P, each triangle CCW.
     third
         ``third[(i, j)]`` is the third vertex of the triangle on the left of the directed
-        edge i -> j. A polygon edge (v_k, v_{k+1}) has no entry for (v_{k+1}, v_k): that
-        is how the walk recognises the boundary.
+        edge i -> j. A polygon edge (v_k, v_{next(k)}), on any ring, has no entry for
+        (v_{next(k)}, v_k): that is how the walk recognises the boundary.
     xs, ys
         Vertex coordinates as Python floats (the walk is scalar code).
     normals, offsets
@@ -93,7 +138,7 @@ class VisibilityIndex:
     module's functions), so nothing is patched onto the environment (issue 14).
     """
 
-    boundary: Boundary = field(repr=False)
+    boundary: B = field(repr=False)
     triangles: IntArray
     third: dict[tuple[int, int], int]
     xs: list[float]
@@ -108,10 +153,13 @@ class VisibilityIndex:
     )
 
     @classmethod
-    def build(cls, boundary: Boundary) -> VisibilityIndex:
-        """Triangulate the polygon's CCW ring and index the triangles' edges."""
+    def build(cls, boundary: B) -> VisibilityIndex[B]:
+        """Triangulate the polygon (its rings) and index the triangles' edges."""
         vertices = boundary.vertices
-        triangles = _triangulate(vertices)
+        if len(boundary.rings) == 1:
+            triangles = _triangulate(vertices)
+        else:
+            triangles = _triangulate_rings(vertices, boundary.rings)
         third: dict[tuple[int, int], int] = {}
         for i, j, k in triangles.tolist():
             third[(i, j)] = k
@@ -150,23 +198,54 @@ def _triangulate(vertices: FloatArray) -> IntArray:
     back onto the input vertices we fall back to ear clipping.
     """
     n = len(vertices)
-    poly = shapely.Polygon(vertices)
+    tris = _cdt_indices(shapely.Polygon(vertices), vertices)
+    if tris is None or len(tris) != n - 2:
+        return _ear_clip(vertices)
+    return _orient_ccw(tris, vertices)
+
+
+def _cdt_indices(poly: shapely.Polygon, vertices: FloatArray) -> IntArray | None:
+    """GEOS's constrained Delaunay triangles of ``poly`` as (t, 3) indices into
+    ``vertices``, or None when a triangle corner is not an input vertex."""
     parts = shapely.get_parts(shapely.constrained_delaunay_triangles(poly))
     index = {xy: i for i, xy in enumerate(map(tuple, vertices.tolist()))}
     try:
         coords = shapely.get_coordinates(parts).reshape(len(parts), 4, 2)[:, :3]
-        tris = np.array(
+        return np.array(
             [[index[xy] for xy in map(tuple, tri)] for tri in coords.tolist()], dtype=np.intp
         ).reshape(-1, 3)
     except (KeyError, ValueError):
-        return _ear_clip(vertices)
-    if len(tris) != n - 2:
-        return _ear_clip(vertices)
+        return None
+
+
+def _orient_ccw(tris: IntArray, vertices: FloatArray) -> IntArray:
+    """The triangles with their corners reordered CCW where they were CW (in place)."""
     corners = vertices[tris]
     area2 = predicates.cross2(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     flip = area2 < 0.0
     tris[flip] = tris[flip][:, ::-1]
     return tris
+
+
+def _triangulate_rings(vertices: FloatArray, rings: tuple[tuple[int, int], ...]) -> IntArray:
+    """Triangles of a polygon with holes (outer ring, then holes) as CCW index triples.
+
+    GEOS's constrained Delaunay triangulation of the polygon with its holes as
+    interiors: n - 2 + 2 h triangles over the input vertices (n vertices, h holes).
+    There is no fallback (ear clipping does not handle holes): a triangulation that
+    does not map back onto the input vertices is a bug, reported as a RuntimeError
+    (never seen on the shared polygons or the generated ones of
+    tests/geometry/test_holes.py).
+    """
+    outer = vertices[rings[0][0] : rings[0][1]]
+    holes = [vertices[start:stop] for start, stop in rings[1:]]
+    tris = _cdt_indices(shapely.Polygon(outer, holes), vertices)
+    if tris is None:
+        raise RuntimeError("GEOS's triangulation added or moved a vertex")
+    expected = len(vertices) - 2 + 2 * (len(rings) - 1)
+    if len(tris) != expected:
+        raise RuntimeError(f"GEOS's triangulation has {len(tris)} triangles, not {expected}")
+    return _orient_ccw(tris, vertices)
 
 
 def _ear_clip(vertices: FloatArray) -> IntArray:
@@ -214,12 +293,12 @@ class HasVisibilityIndex(Protocol):
     """
 
     @property
-    def visibility_index(self) -> VisibilityIndex:
+    def visibility_index(self) -> VisibilityIndex[Boundary]:
         """The polygon's triangulation and per-vertex caches (built once)."""
         ...
 
 
-def _index(env: HasVisibilityIndex) -> VisibilityIndex:
+def _index(env: HasVisibilityIndex) -> VisibilityIndex[Boundary]:
     return env.visibility_index
 
 
@@ -244,8 +323,17 @@ def visibility_polygon(env: HasVisibilityIndex, point: Any) -> FloatArray:
     OutsidePolygon
         If ``point`` is farther than ``eps`` from P.
     """
+    return index_visibility_polygon(_index(env), point)
+
+
+def index_visibility_polygon(index: VisibilityIndex[Any], point: Any) -> FloatArray:
+    """:func:`visibility_polygon` from the index itself (any :class:`RingBoundary`).
+
+    The entry for polygons with holes (:class:`~proute.geometry.holes.HoledEnvironment`,
+    issue 19): the walk is the same, the triangulation has the holes' edges as
+    boundary edges. Same arguments, result and errors as :func:`visibility_polygon`.
+    """
     z = np.asarray(point, dtype=float).reshape(2)
-    index = _index(env)
     found = index.locate(z, index.boundary.eps)
     if found.size == 0:
         raise OutsidePolygon(
@@ -256,7 +344,7 @@ def visibility_polygon(env: HasVisibilityIndex, point: Any) -> FloatArray:
 
 
 def _visibility_from(
-    env: Boundary, index: VisibilityIndex, z: FloatArray, found: IntArray
+    env: RingBoundary, index: VisibilityIndex[Any], z: FloatArray, found: IntArray
 ) -> FloatArray:
     """Vis(z) given the triangles that contain z."""
     cones, on_boundary = _start_cones(env, index, z, found)
@@ -267,7 +355,7 @@ def _visibility_from(
 
 
 def _start_cones(
-    env: Boundary, index: VisibilityIndex, z: FloatArray, found: IntArray
+    env: RingBoundary, index: VisibilityIndex[Any], z: FloatArray, found: IntArray
 ) -> tuple[list[tuple[int, int]], bool]:
     """The initial cones (edges of the containing triangles that z is not on), CCW.
 
@@ -306,7 +394,7 @@ def _origin_segment_distance(ax: float, ay: float, bx: float, by: float) -> floa
     return math.hypot(ax + t * ex, ay + t * ey)
 
 
-def _exterior_angle(env: Boundary, z: FloatArray, edge: tuple[int, int]) -> float:
+def _exterior_angle(env: RingBoundary, z: FloatArray, edge: tuple[int, int]) -> float:
     """A direction (angle) from boundary point z that points out of P.
 
     At a vertex it is the bisector of the exterior angle; on an edge's interior, the
@@ -322,15 +410,17 @@ def _exterior_angle(env: Boundary, z: FloatArray, edge: tuple[int, int]) -> floa
         e = env.vertices[b] - env.vertices[a]
         return math.atan2(e[1], e[0]) - 0.5 * math.pi
     v = env.vertices[k]
-    nxt = env.vertices[(k + 1) % env.n] - v
-    prv = env.vertices[k - 1] - v
+    # ring-aware neighbours (a hole's vertex, issue 19): for one ring these are the
+    # vertices (k + 1) % n and k - 1 as before
+    nxt = env.vertices[env.next_vertex[k]] - v
+    prv = env.vertices[env.prev_vertex[k]] - v
     start = math.atan2(nxt[1], nxt[0])
     interior = (math.atan2(prv[1], prv[0]) - start) % (2.0 * math.pi)
     return start - 0.5 * (2.0 * math.pi - interior)
 
 
 def _expand(
-    index: VisibilityIndex,
+    index: VisibilityIndex[Any],
     zx: float,
     zy: float,
     a0: int,

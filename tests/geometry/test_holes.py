@@ -1,0 +1,341 @@
+"""Polygons with holes (issue 19): validation, predicates, visibility, geodesics.
+
+Oracles are independent of the code under test: shapely (GEOS) for containment of points
+and segments, brute-force sampling for visibility polygons (a sample point is in Vis(z)
+iff the segment from z to it lies in P) and their areas (Monte Carlo), and Dijkstra over
+the visibility graph of *every* vertex for geodesic distances. Polygons: every shared
+polygon with holes (``../shared/polygons/with_holes`` and ``buildings/openplan-*``, found
+as :mod:`tests.scenes` finds the shared polygons; skipped when absent), seeded random
+ones (:func:`tests.strategies.random_holed_polygon`) and hypothesis-drawn ones.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from proute import Environment
+from proute.errors import InvalidPolygon, OutsidePolygon
+from proute.geometry.holes import HoledEnvironment, normalize_rings
+from proute.geometry.polygon import signed_area
+from proute.geometry.visibility import visibility_polygon
+from tests.scenes import SCENE_NAMES, SHARED_POLYGONS, scene
+from tests.strategies import holed_polygons, random_holed_polygon, sample_points
+
+HOLED_FILES = sorted(SHARED_POLYGONS.glob("with_holes/*/*.json")) + sorted(
+    SHARED_POLYGONS.glob("buildings/openplan-*.json")
+)
+CGAL_FILES = sorted(SHARED_POLYGONS.glob("cgal_visibility2_tests/*.json"))
+_NO_SHARED = pytest.param(None, marks=pytest.mark.skip(reason=f"no {SHARED_POLYGONS}"))
+
+#: Seeds of the generated polygons (radial and orthogonal ones for each).
+SEEDS = range(8)
+
+
+def _load(path: Path) -> dict[str, Any]:
+    data: dict[str, Any] = json.loads(path.read_text())
+    return data
+
+
+def _shared_params() -> list[Any]:
+    return [pytest.param(p, id=p.stem) for p in HOLED_FILES] or [_NO_SHARED]
+
+
+def _generated(seed: int, orthogonal: bool) -> HoledEnvironment:
+    return HoledEnvironment(
+        random_holed_polygon(np.random.default_rng(seed), orthogonal=orthogonal)
+    )
+
+
+def _generated_params() -> list[Any]:
+    return [
+        pytest.param(seed, ortho, id=f"{'ortho' if ortho else 'radial'}-{seed}")
+        for seed in SEEDS
+        for ortho in (False, True)
+    ]
+
+
+def sample_in(env: HoledEnvironment, count: int, rng: np.random.Generator) -> np.ndarray:
+    """``count`` points uniform in P (GEOS's triangulation of P with its holes)."""
+    return sample_points(env.shape, count, rng)
+
+
+def query_points(env: HoledEnvironment, rng: np.random.Generator, k: int = 4) -> np.ndarray:
+    """Interior samples, a few vertices of every ring, and points on hole edges."""
+    inner = sample_in(env, k, rng)
+    verts = env.vertices[rng.choice(env.n, size=min(k, env.n), replace=False)]
+    edge = rng.integers(env.rings[-1][0], env.n, size=2)  # the last hole's edges
+    t = rng.random((2, 1))
+    on_hole = env.starts[edge] + t * (env.ends[edge] - env.starts[edge])
+    return np.vstack([inner, verts, on_hole])
+
+
+# ------------------------------------------------------------------- validation
+@pytest.mark.parametrize("path", _shared_params())
+def test_shared_polygons_with_holes_are_accepted(path: Path) -> None:
+    data = _load(path)
+    outer, holes = normalize_rings(data)
+    assert len(holes) == len(data["holes"]) > 0
+    assert signed_area(outer) > 0.0
+    assert all(signed_area(h) < 0.0 for h in holes)
+    geojson = {"type": "Polygon", "coordinates": [data["vertices"], *data["holes"]]}
+    outer2, holes2 = normalize_rings(geojson)
+    assert np.array_equal(outer, outer2)
+    assert all(np.array_equal(a, b) for a, b in zip(holes, holes2, strict=True))
+    env = HoledEnvironment(data)
+    expected = shapely.Polygon(data["vertices"], data["holes"])
+    assert env.area == pytest.approx(expected.area, rel=1e-12)
+    assert env.n_holes == len(holes)
+
+
+def _structure_ok(env: HoledEnvironment) -> None:
+    """Ring layout, ring-aware neighbours and edges agree with one another."""
+    assert env.rings[0][0] == 0 and env.rings[-1][1] == env.n
+    assert all(a[1] == b[0] for a, b in zip(env.rings, env.rings[1:], strict=False))
+    assert np.array_equal(env.prev_vertex[env.next_vertex], np.arange(env.n))
+    assert np.array_equal(env.ends, env.vertices[env.next_vertex])
+    for i, (start, stop) in enumerate(env.rings):
+        ring = env.vertices[start:stop]
+        assert (signed_area(ring) > 0.0) == (i == 0)
+        assert set(env.next_vertex[start:stop].tolist()) == set(range(start, stop))
+
+
+@pytest.mark.parametrize(("seed", "ortho"), _generated_params())
+def test_generated_structure(seed: int, ortho: bool) -> None:
+    env = _generated(seed, ortho)
+    _structure_ok(env)
+    assert env.n_holes >= 1
+    # reflex in P iff P covers more than half of a small disc round the vertex
+    for k in range(env.n):
+        v = env.vertices[k]
+        others = np.delete(np.arange(env.n), [k, env.prev_vertex[k]])
+        room = shapely.distance(
+            shapely.Point(v), shapely.linestrings(np.stack([env.starts, env.ends], axis=1))[others]
+        ).min()
+        disc = shapely.Point(v).buffer(0.25 * room, quad_segs=64)
+        share = env.shape.intersection(disc).area / disc.area
+        assert (share > 0.5 + 1e-3) == (k in env.reflex_vertices), (k, share)
+
+
+SQUARE = [[0, 0], [10, 0], [10, 10], [0, 10]]
+HOLE = [[2, 2], [4, 2], [4, 4], [2, 4]]
+
+
+@pytest.mark.parametrize(
+    ("polygon", "code", "ring"),
+    [
+        ({"vertices": SQUARE, "holes": [[[20, 20], [22, 20], [22, 22]]]}, "hole_outside", 1),
+        ({"vertices": SQUARE, "holes": [[[8, 8], [12, 8], [12, 9], [8, 9]]]}, "hole_outside", 1),
+        ({"vertices": SQUARE, "holes": [[[-1, -1], [11, -1], [11, 11], [-1, 11]]]},
+         "hole_outside", 1),
+        ({"vertices": SQUARE, "holes": [[[0, 5], [2, 4], [2, 6]]]}, "hole_touches_outer", 1),
+        ({"vertices": SQUARE, "holes": [[[8, 2], [10, 4], [8, 6]]]}, "hole_touches_outer", 1),
+        ({"vertices": SQUARE, "holes": [HOLE, [[3, 3], [6, 3], [6, 6], [3, 6]]]},
+         "holes_overlap", None),
+        ({"vertices": SQUARE, "holes": [HOLE, [[4, 2], [6, 2], [6, 4], [4, 4]]]},
+         "holes_overlap", None),
+        ({"vertices": SQUARE, "holes": [HOLE, [[4, 4], [6, 4], [6, 6], [5, 6]]]},
+         "holes_overlap", None),
+        ({"vertices": SQUARE, "holes": [[[1, 1], [9, 1], [9, 9], [1, 9]], HOLE]},
+         "holes_overlap", None),
+        ({"vertices": SQUARE, "holes": [HOLE, [[5, 5], [7, 7], [7, 5], [5, 7]]]},
+         "self_intersection", 2),
+        ({"vertices": SQUARE, "holes": [[[5, 5], [6, 5]]]}, "too_few_vertices", 1),
+        ({"vertices": SQUARE, "holes": [[[5, 5], [6, 5], [6, 5], [6, 6]]]}, "duplicate_vertex", 1),
+        ({"vertices": SQUARE, "holes": [[[5, 5], [6, 5], [float("nan"), 6]]]}, "non_finite", 1),
+        ({"vertices": SQUARE, "holes": [[[5, 5], [6, 5], [7, 5]]]}, "zero_area", 1),
+        ({"vertices": SQUARE, "holes": "no"}, "malformed", None),
+        ({"vertices": SQUARE, "holes": [[5, 5, 6]]}, "malformed", 1),
+        ({"vertices": [[0, 0], [1, 1], [1, 0], [0, 1]], "holes": []}, "self_intersection", 0),
+        ({"type": "Polygon", "coordinates": []}, "malformed", None),
+        ({"type": "Polygon", "coordinates": [SQUARE, [[5, 5], [7, 7], [7, 5], [5, 7]]]},
+         "self_intersection", 1),
+        ({"rings": SQUARE}, "malformed", None),
+    ],
+)  # fmt: skip
+def test_bad_input_codes(polygon: Any, code: str, ring: int | None) -> None:
+    with pytest.raises(InvalidPolygon) as info:
+        normalize_rings(polygon)
+    assert info.value.code == code, info.value.message
+    if ring is not None:
+        assert info.value.details["ring"] == ring
+        label = "outer ring: " if ring == 0 else f"hole {ring}"
+        assert label in info.value.message
+    with pytest.raises(InvalidPolygon):
+        HoledEnvironment(polygon)
+
+
+def test_touching_within_eps_counts_and_beyond_does_not() -> None:
+    eps = 1e-9 * np.hypot(10, 10)
+    near = {"vertices": SQUARE, "holes": [[[0.5 * eps, 5], [2, 4], [2, 6]]]}
+    with pytest.raises(InvalidPolygon) as info:
+        normalize_rings(near)
+    assert info.value.code == "hole_touches_outer"
+    apart = {"vertices": SQUARE, "holes": [[[1e-6, 5], [2, 4], [2, 6]]]}
+    assert len(normalize_rings(apart)[1]) == 1
+    pair = [[[4 + 0.5 * eps, 2], [6, 2], [6, 4], [4 + 0.5 * eps, 4]]]
+    with pytest.raises(InvalidPolygon) as info:
+        normalize_rings({"vertices": SQUARE, "holes": [HOLE, *pair]})
+    assert info.value.code == "holes_overlap"
+    assert info.value.details["rings"] == [1, 2]
+
+
+def test_orientation_and_input_forms() -> None:
+    hole_ccw = HOLE
+    outer_cw = SQUARE[::-1]
+    for polygon in (
+        {"vertices": outer_cw, "holes": [hole_ccw]},
+        {"vertices": SQUARE, "holes": [hole_ccw[::-1]]},
+        {"type": "Polygon", "coordinates": [[*SQUARE, SQUARE[0]], [*HOLE, HOLE[0]]]},
+        shapely.Polygon(SQUARE, [HOLE]),
+    ):
+        outer, holes = normalize_rings(polygon)
+        assert signed_area(outer) == 100.0
+        assert signed_area(holes[0]) == -4.0
+        assert not outer.flags.writeable and not holes[0].flags.writeable
+    outer, holes = normalize_rings(SQUARE)
+    assert holes == () and signed_area(outer) == 100.0
+
+
+# ------------------------------------------------------------ simple polygons
+@pytest.mark.parametrize("name", SCENE_NAMES)
+def test_boundary_neighbours_are_the_modular_ones(name: str) -> None:
+    env = Environment(scene(name))
+    k = np.arange(env.n)
+    assert np.array_equal(env.next_vertex, (k + 1) % env.n)
+    assert np.array_equal(env.prev_vertex, (k - 1) % env.n)
+    assert env.rings == ((0, env.n),)
+
+
+@pytest.mark.parametrize("name", SCENE_NAMES)
+def test_without_holes_visibility_is_environment_s_to_the_bit(name: str) -> None:
+    env = Environment(scene(name))
+    holed = HoledEnvironment(scene(name))
+    assert np.array_equal(holed.vertices, env.vertices)
+    assert holed.reflex_vertices == env.reflex_vertices
+    rng = np.random.default_rng(7)
+    lo, hi = np.array(env.bounds[:2]), np.array(env.bounds[2:])
+    box = lo + rng.random((60, 2)) * (hi - lo)
+    for z in [*box[env.contains_points(box)][:20], *env.vertices]:
+        assert np.array_equal(holed.visibility_polygon(z), visibility_polygon(env, z))
+
+
+def test_cgal_visibility2_cases_have_no_holes() -> None:
+    """The CGAL Visibility_2 cases in ../shared are all simple polygons (issue 19 asks to
+    test against the ones with holes: there are none), so this checks that and runs them
+    through the polygon-with-holes path, which must answer as the simple one."""
+    if not CGAL_FILES:
+        pytest.skip(f"no CGAL Visibility_2 cases under {SHARED_POLYGONS}")
+    for path in CGAL_FILES:
+        case = _load(path)
+        assert not case.get("holes"), path.name
+        holed = HoledEnvironment(case)
+        z = np.asarray(case["query_point"], dtype=float)
+        assert np.array_equal(
+            holed.visibility_polygon(z), visibility_polygon(Environment(case["vertices"]), z)
+        )
+
+
+# ------------------------------------------------------------------ predicates
+def _check_predicates(env: HoledEnvironment, rng: np.random.Generator, count: int = 150) -> None:
+    """contains and segment_in_polygon against GEOS on P grown and shrunk by 1e-7 diam.
+
+    Where the grown and the shrunk P disagree the answer is within 1e-7 diam of the
+    boundary (a degeneracy at proute's tolerance): skipped.
+    """
+    delta = 1e-7 * env.diam
+    grown, shrunk = env.shape.buffer(delta), env.shape.buffer(-delta)
+    lo, hi = np.array(env.bounds[:2]), np.array(env.bounds[2:])
+    pts = lo + rng.random((count, 2)) * (hi - lo)
+    pts = np.vstack([pts, sample_in(env, count, rng)])
+    geoms = shapely.points(pts)
+    sure_in, sure_out = shapely.covers(shrunk, geoms), ~shapely.covers(grown, geoms)
+    inside = env.contains(pts)
+    assert np.all(inside[sure_in]) and not np.any(inside[sure_out])
+    assert [env.contains_point(p) for p in pts[:20]] == inside[:20].tolist()
+    a, b = pts[:count], pts[count:]
+    segs = shapely.linestrings(np.stack([a, b], axis=1))
+    sure_in, sure_out = shapely.covers(shrunk, segs), ~shapely.covers(grown, segs)
+    exact = np.array([env.segment_in_polygon(p, q) for p, q in zip(a, b, strict=True)])
+    batched = env.segments_in_polygon(a, b)
+    for answer in (exact, batched):
+        assert np.all(answer[sure_in]) and not np.any(answer[sure_out])
+    assert sure_in.any() and sure_out.any()  # the test has teeth
+    # the fan from one point: GEOS's booleans on the grown P, to the bit
+    origin = b[0]
+    assert np.array_equal(env.sees(origin, a), env.segments_in_polygon(origin, a))
+
+
+@pytest.mark.parametrize("path", _shared_params())
+def test_predicates_on_shared(path: Path) -> None:
+    _check_predicates(HoledEnvironment(_load(path)), np.random.default_rng(3))
+
+
+@pytest.mark.parametrize(("seed", "ortho"), _generated_params())
+def test_predicates_on_generated(seed: int, ortho: bool) -> None:
+    _check_predicates(_generated(seed, ortho), np.random.default_rng(seed))
+
+
+def test_segments_through_a_hole_and_along_its_walls() -> None:
+    env = HoledEnvironment({"vertices": SQUARE, "holes": [HOLE]})
+    assert not env.segment_in_polygon([1, 3], [5, 3])  # through the hole
+    assert env.segment_in_polygon([1, 2], [5, 2])  # along its bottom wall
+    assert env.segment_in_polygon([1, 1], [5, 5]) is False  # crosses its interior
+    assert env.segment_in_polygon([0, 8], [8, 0])  # grazes its corner (4, 4)
+    assert not env.segment_in_polygon([0, 6], [6, 0])  # its diagonal (2, 4)-(4, 2)
+    assert env.segment_in_polygon([1, 5], [5, 1]) is False
+    assert env.segment_in_polygon([0, 4], [8, 4])  # along the top wall
+    got = env.segments_in_polygon(
+        np.array([[1, 3], [1, 2], [0, 4]]), np.array([[5, 3], [5, 2], [8, 4]])
+    )
+    assert got.tolist() == [False, True, True]
+    assert not env.contains_point([3, 3]) and env.contains_point([2, 3])
+    with pytest.raises(OutsidePolygon):
+        env.visibility_polygon([3, 3])
+
+
+# ------------------------------------------------------------------ visibility
+def _check_visibility(env: HoledEnvironment, rng: np.random.Generator, samples: int = 300) -> None:
+    """Vis(z) against sampling: p in the ring iff [z, p] in P, away from the ring's
+    boundary (1e-7 diam); the ring is a valid CCW polygon in P; and its area matches
+    the Monte Carlo estimate (uniform samples of P) within 5 standard errors."""
+    delta = 1e-7 * env.diam
+    for z in query_points(env, rng):
+        ring = env.visibility_polygon(z)
+        assert signed_area(ring) > 0.0
+        vis = env.visibility_shape(z)
+        assert vis.is_valid
+        assert env.shape.buffer(10 * env.eps).covers(vis)
+        pts = sample_in(env, samples, rng)
+        seen = np.array([env.segment_in_polygon(z, p) for p in pts])
+        geoms = shapely.points(pts)
+        clear = shapely.distance(vis.boundary, geoms) > delta
+        inside = shapely.covers(vis, geoms)
+        assert np.array_equal(inside[clear], seen[clear]), z
+        # the binomial's standard error under the hypothesis p = area(Vis) / area(P)
+        share = vis.area / env.area
+        stderr = np.sqrt(max(share * (1.0 - share), 1.0 / samples) / samples)
+        assert abs(share - seen.mean()) <= 5.0 * stderr, z
+
+
+@pytest.mark.parametrize("path", _shared_params())
+def test_visibility_on_shared(path: Path) -> None:
+    _check_visibility(HoledEnvironment(_load(path)), np.random.default_rng(11))
+
+
+@pytest.mark.parametrize(("seed", "ortho"), _generated_params())
+def test_visibility_on_generated(seed: int, ortho: bool) -> None:
+    _check_visibility(_generated(seed, ortho), np.random.default_rng(100 + seed))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(polygon=holed_polygons(), seed=st.integers(0, 2**16))
+def test_visibility_hypothesis(polygon: dict[str, Any], seed: int) -> None:
+    _check_visibility(HoledEnvironment(polygon), np.random.default_rng(seed), samples=120)
