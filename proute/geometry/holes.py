@@ -35,15 +35,18 @@ from typing import Any
 import numpy as np
 import shapely
 from numpy.typing import NDArray
+from scipy.sparse.csgraph import shortest_path
 from shapely.ops import nearest_points
 
-from proute.errors import InvalidPolygon
+from proute.errors import InvalidPolygon, OutsidePolygon
 from proute.geometry import predicates
+from proute.geometry.batch import tangent_mask
+from proute.geometry.geodesic import reflex_visibility_graph
 from proute.geometry.polygon import as_ring_array, normalize_ring_array
 from proute.geometry.sight import FanSight, segments_in_grown
 from proute.geometry.visibility import VisibilityIndex, index_visibility_polygon
 
-__all__ = ["HoledEnvironment", "normalize_rings"]
+__all__ = ["HoledEnvironment", "HoledGeodesics", "normalize_rings"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -51,6 +54,8 @@ IntArray = NDArray[np.int64]
 
 #: Mitre limit of the grown polygon (as :func:`proute.geometry.batch.grown_polygon`).
 _MITRE_LIMIT = 10.0
+#: Entries of the (chunk, r, r) arrays of :meth:`HoledGeodesics.distances` per chunk.
+_CHUNK_ENTRIES = 1 << 22
 
 
 # ------------------------------------------------------------------- validation
@@ -330,6 +335,10 @@ class HoledEnvironment:
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
         return predicates.points_in_polygon(pts, self.starts, self.ends, self.eps)
 
+    def contains_points(self, points: Any) -> BoolArray:
+        """:meth:`contains` under :class:`~proute.geometry.core.Boundary`'s name."""
+        return self.contains(points)
+
     def contains_point(self, point: Any) -> bool:
         """Closed, eps-tolerant point-in-P for one (2,) point."""
         return bool(self.contains(np.asarray(point, dtype=float).reshape(1, 2))[0])
@@ -393,3 +402,164 @@ class HoledEnvironment:
     def visibility_shape(self, point: Any) -> shapely.Polygon:
         """:meth:`visibility_polygon` as a shapely Polygon (not prepared)."""
         return shapely.Polygon(self.visibility_polygon(point))
+
+    # --------------------------------------------------------------- geodesics
+    @cached_property
+    def geodesics(self) -> HoledGeodesics:
+        """The reflex visibility graph and its all-pairs shortest paths (SPEC.md 5)."""
+        return HoledGeodesics(self)
+
+    def geodesic_distances(self, sources: Any, targets: Any) -> FloatArray:
+        """(m, k) lengths of the shortest paths in P from each source to each target.
+
+        See :meth:`HoledGeodesics.distances` (sources (m, 2), targets (k, 2)).
+        """
+        return self.geodesics.distances(sources, targets)
+
+    def geodesic_distance(self, a: Any, b: Any) -> float:
+        """Length of the shortest path in P from a to b (as ``Environment``'s)."""
+        return float(self.geodesics.distances(a, b)[0, 0])
+
+    def geodesic_path(self, a: Any, b: Any) -> FloatArray:
+        """(p, 2) a shortest path in P from a to b, bending at reflex vertices.
+
+        See :meth:`HoledGeodesics.path`.
+        """
+        return self.geodesics.path(a, b)
+
+
+class HoledGeodesics:
+    """Shortest paths inside P with holes (SPEC.md section 5, issue 19).
+
+    A shortest path between two points of a polygonal domain is a polyline that bends
+    only at reflex vertices of P (here: the outer ring's reflex vertices and the holes'
+    convex corners), each leg tangent to P at its bends. So the graph over the reflex
+    vertices of every ring with the bitangent, visible pairs as edges
+    (:func:`proute.geometry.geodesic.reflex_visibility_graph`, visibility in P grown by
+    eps) and its all-pairs shortest paths G (scipy's Dijkstra) answer every query: d(a,
+    b) = |a - b| when a sees b, else ``min_{u, w} |a - u| + G[u, w] + |w - b|`` over the
+    reflex vertices u that a sees and w that b sees along legs tangent at u and w.
+
+    Parameters
+    ----------
+    env
+        The polygon (build it through ``env.geodesics``, cached).
+
+    Attributes
+    ----------
+    reflex
+        (r,) vertex indices (``env.reflex_vertices``).
+    points
+        (r, 2) their coordinates.
+    table
+        (r, r) G, path lengths between reflex vertices taken as bends.
+    """
+
+    def __init__(self, env: HoledEnvironment) -> None:
+        self.env = env
+        self.reflex: IntArray = np.asarray(env.reflex_vertices, dtype=np.int64)
+        self.points: FloatArray = env.vertices[self.reflex]
+        self._before: FloatArray = env.vertices[env.prev_vertex[self.reflex]]
+        self._after: FloatArray = env.vertices[env.next_vertex[self.reflex]]
+        graph = reflex_visibility_graph(self.points, self._before, self._after, env.grown, env.eps)
+        self.edges: int = int(graph.nnz)
+        if len(self.reflex):
+            table, pred = shortest_path(graph, method="D", directed=False, return_predecessors=True)
+        else:
+            table, pred = np.zeros((0, 0)), np.zeros((0, 0), dtype=np.int32)
+        self.table: FloatArray = table
+        self._pred: NDArray[np.int32] = pred
+
+    def __repr__(self) -> str:
+        return f"HoledGeodesics(reflex={len(self.reflex)}, edges={self.edges})"
+
+    def _check_inside(self, points: FloatArray) -> None:
+        outside = np.nonzero(~self.env.contains(points))[0]
+        if outside.size:
+            p = points[int(outside[0])]
+            raise OutsidePolygon(
+                f"point ({p[0]:g}, {p[1]:g}) is not in the polygon",
+                point=[float(p[0]), float(p[1])],
+            )
+
+    def legs(self, point: FloatArray) -> FloatArray:
+        """(r,) |point - u| for the reflex vertices u that ``point`` sees along a leg
+        tangent at u (a shortest path's first or last leg), ``inf`` for the others."""
+        out = np.full(len(self.reflex), np.inf)
+        if not len(self.reflex):
+            return out
+        tangent = np.nonzero(
+            tangent_mask(self.points, self._before, self._after, point, self.env.eps)
+        )[0]
+        seen = tangent[self.env.sees(point, self.points[tangent])]
+        out[seen] = np.hypot(*(self.points[seen] - point).T)
+        return out
+
+    def distances(self, sources: Any, targets: Any) -> FloatArray:
+        """(m, k) geodesic distances from each source to each target (points of P).
+
+        Parameters
+        ----------
+        sources, targets
+            (m, 2) and (k, 2) points of P (a (2,) point is one row).
+
+        Returns
+        -------
+        (m, k) float64: the Euclidean distance where the segment lies in P (grown by
+        eps), else the shortest path through reflex vertices (class docstring).
+
+        Raises
+        ------
+        OutsidePolygon
+            If a point is farther than eps from P.
+        """
+        src = np.asarray(sources, dtype=float).reshape(-1, 2)
+        dst = np.asarray(targets, dtype=float).reshape(-1, 2)
+        self._check_inside(src)
+        self._check_inside(dst)
+        m, k, r = len(src), len(dst), len(self.reflex)
+        out = np.full((m, k), np.inf)
+        for s in range(m):
+            seen = self.env.sees(src[s], dst)
+            out[s, seen] = np.hypot(*(dst[seen] - src[s]).T)
+        if r == 0 or m == 0 or k == 0 or bool(np.isfinite(out).all()):
+            return out
+        from_src = np.stack([self.legs(p) for p in src])  # (m, r)
+        to_dst = np.stack([self.legs(p) for p in dst])  # (k, r)
+        step = max(1, _CHUNK_ENTRIES // max(r * r, k * r))
+        for lo in range(0, m, step):
+            # via[s, w] = min_u |s - u| + G[u, w], then + |w - t| minimised over w
+            via = np.min(from_src[lo : lo + step, :, None] + self.table[None, :, :], axis=1)
+            around = np.min(via[:, None, :] + to_dst[None, :, :], axis=2)
+            np.minimum(out[lo : lo + step], around, out=out[lo : lo + step])
+        return out
+
+    def path(self, a: Any, b: Any) -> FloatArray:
+        """(p, 2) a shortest path from a to b in P: a, the reflex bends, b.
+
+        Its length is :meth:`distances`' ``[a, b]`` (up to rounding); ``[a, b]`` itself
+        when a sees b.
+
+        Raises
+        ------
+        OutsidePolygon
+            If a or b is farther than eps from P.
+        """
+        pa = np.asarray(a, dtype=float).reshape(2)
+        pb = np.asarray(b, dtype=float).reshape(2)
+        self._check_inside(np.stack([pa, pb]))
+        if bool(self.env.sees(pa, pb[None, :])[0]) or not len(self.reflex):
+            return np.stack([pa, pb])
+        total = self.legs(pa)[:, None] + self.table + self.legs(pb)[None, :]
+        u, w = np.unravel_index(int(np.argmin(total)), total.shape)
+        if not np.isfinite(total[u, w]):  # P is connected: a bug, not an input error
+            raise RuntimeError(f"no path from {pa.tolist()} to {pb.tolist()} in P")
+        bends = [int(w)]
+        # scipy's predecessors: pred[u, j] precedes j on the path from u (-9999 at u);
+        # at most r steps
+        for _ in range(len(self.reflex)):
+            if bends[-1] == u:
+                break
+            bends.append(int(self._pred[u, bends[-1]]))
+        bends.reverse()
+        return np.vstack([pa[None, :], self.points[bends], pb[None, :]])

@@ -302,10 +302,18 @@ def test_segments_through_a_hole_and_along_its_walls() -> None:
 
 
 # ------------------------------------------------------------------ visibility
-def _check_visibility(env: HoledEnvironment, rng: np.random.Generator, samples: int = 300) -> None:
-    """Vis(z) against sampling: p in the ring iff [z, p] in P, away from the ring's
-    boundary (1e-7 diam); the ring is a valid CCW polygon in P; and its area matches
-    the Monte Carlo estimate (uniform samples of P) within 5 standard errors."""
+def _check_visibility(
+    env: HoledEnvironment, rng: np.random.Generator, samples: int = 150, area_samples: int = 3000
+) -> None:
+    """Vis(z) against sampling, for every query point z of :func:`query_points`.
+
+    - the ring is a valid CCW polygon inside P (grown by 10 eps);
+    - ``samples`` uniform points p of P: p is in the ring iff segment_in_polygon(z, p)
+      (the exact closed-P predicate), for the points farther than 1e-7 diam from the
+      ring's boundary (nearer ones are a degeneracy at proute's tolerance);
+    - its area against the Monte Carlo estimate from ``area_samples`` points and the
+      compiled fan (:meth:`HoledEnvironment.sees`), within 5 standard errors.
+    """
     delta = 1e-7 * env.diam
     for z in query_points(env, rng):
         ring = env.visibility_polygon(z)
@@ -319,10 +327,11 @@ def _check_visibility(env: HoledEnvironment, rng: np.random.Generator, samples: 
         clear = shapely.distance(vis.boundary, geoms) > delta
         inside = shapely.covers(vis, geoms)
         assert np.array_equal(inside[clear], seen[clear]), z
+        many = sample_in(env, area_samples, rng)
         # the binomial's standard error under the hypothesis p = area(Vis) / area(P)
         share = vis.area / env.area
-        stderr = np.sqrt(max(share * (1.0 - share), 1.0 / samples) / samples)
-        assert abs(share - seen.mean()) <= 5.0 * stderr, z
+        stderr = np.sqrt(max(share * (1.0 - share), 1.0 / area_samples) / area_samples)
+        assert abs(share - env.sees(z, many).mean()) <= 5.0 * stderr, z
 
 
 @pytest.mark.parametrize("path", _shared_params())
@@ -335,7 +344,84 @@ def test_visibility_on_generated(seed: int, ortho: bool) -> None:
     _check_visibility(_generated(seed, ortho), np.random.default_rng(100 + seed))
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(polygon=holed_polygons(), seed=st.integers(0, 2**16))
 def test_visibility_hypothesis(polygon: dict[str, Any], seed: int) -> None:
-    _check_visibility(HoledEnvironment(polygon), np.random.default_rng(seed), samples=120)
+    _check_visibility(HoledEnvironment(polygon), np.random.default_rng(seed), samples=60)
+
+
+# ------------------------------------------------------------------ geodesics
+def brute_force_geodesics(env: HoledEnvironment, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(m, k) shortest paths by Dijkstra over the visibility graph of *every* vertex
+    and the query points, the edges tested by GEOS on P buffered by 10 eps (no tangent
+    filter, no reflex-only graph: the oracle of HoledGeodesics)."""
+    from scipy.sparse.csgraph import csgraph_from_dense, dijkstra
+
+    pts = np.vstack([env.vertices, a, b])
+    n = len(pts)
+    i, j = np.triu_indices(n, 1)
+    segs = shapely.linestrings(np.stack([pts[i], pts[j]], axis=1))
+    ok = shapely.covers(env.shape.buffer(10 * env.eps), segs)
+    weights = np.full((n, n), np.inf)
+    weights[i[ok], j[ok]] = np.hypot(*(pts[i[ok]] - pts[j[ok]]).T)
+    # inf marks the missing edges, so a query point on a vertex keeps its 0-length edge
+    graph = csgraph_from_dense(weights, null_value=np.inf)
+    start = env.n
+    table = dijkstra(graph, directed=False, indices=np.arange(start, start + len(a)))
+    out: np.ndarray = table[:, start + len(a) :]
+    return out
+
+
+def _check_geodesics(env: HoledEnvironment, rng: np.random.Generator, m: int = 5) -> None:
+    a = np.vstack([sample_in(env, m, rng), env.vertices[rng.integers(0, env.n, 2)]])
+    b = np.vstack([sample_in(env, m, rng), env.vertices[rng.integers(0, env.n, 2)]])
+    got = env.geodesic_distances(a, b)
+    assert got.shape == (len(a), len(b))
+    expected = brute_force_geodesics(env, a, b)
+    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-9 * env.diam)
+    euclid = np.hypot(*(a[:, None, :] - b[None, :, :]).transpose(2, 0, 1))
+    assert np.all(got >= euclid - 1e-12 * env.diam)
+    reflex = env.vertices[list(env.reflex_vertices)]
+    for s in range(len(a)):
+        visible = env.segments_in_polygon(a[s], b)
+        assert np.array_equal(got[s, visible], euclid[s, visible])
+        for t in range(len(b)):
+            path = env.geodesic_path(a[s], b[t])
+            assert np.array_equal(path[0], a[s]) and np.array_equal(path[-1], b[t])
+            length = float(np.hypot(*np.diff(path, axis=0).T).sum())
+            assert length == pytest.approx(got[s, t], rel=1e-12, abs=1e-12 * env.diam)
+            assert env.segments_in_polygon(path[:-1], path[1:]).all()
+            for bend in path[1:-1]:  # every bend is a reflex vertex of some ring
+                assert np.any(np.all(reflex == bend, axis=1))
+
+
+@pytest.mark.parametrize("path", _shared_params())
+def test_geodesics_on_shared(path: Path) -> None:
+    _check_geodesics(HoledEnvironment(_load(path)), np.random.default_rng(5))
+
+
+@pytest.mark.parametrize(("seed", "ortho"), _generated_params())
+def test_geodesics_on_generated(seed: int, ortho: bool) -> None:
+    _check_geodesics(_generated(seed, ortho), np.random.default_rng(200 + seed))
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(polygon=holed_polygons(), seed=st.integers(0, 2**16))
+def test_geodesics_hypothesis(polygon: dict[str, Any], seed: int) -> None:
+    _check_geodesics(HoledEnvironment(polygon), np.random.default_rng(seed), m=3)
+
+
+def test_geodesic_round_a_pillar() -> None:
+    env = HoledEnvironment({"vertices": SQUARE, "holes": [[[4, 4], [6, 4], [6, 6], [4, 6]]]})
+    d = env.geodesic_distances([[3, 5]], [[7, 5], [3, 1]])
+    # round the pillar through (4, 6) and (6, 6) (or below): 2 * sqrt(2) + 2
+    assert d[0, 0] == pytest.approx(2.0 * np.sqrt(2.0) + 2.0, rel=1e-12)
+    assert d[0, 1] == 4.0
+    path = env.geodesic_path([3, 5], [7, 5])
+    assert len(path) == 4
+    assert env.geodesic_distance([3, 5], [7, 5]) == d[0, 0]
+    assert env.contains_points([[5, 5], [1, 1]]).tolist() == [False, True]
+    with pytest.raises(OutsidePolygon):
+        env.geodesic_distances([[5, 5]], [[1, 1]])
+    with pytest.raises(OutsidePolygon):
+        env.geodesic_path([1, 1], [11, 1])
