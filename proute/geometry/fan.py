@@ -30,6 +30,13 @@ The grown polygon of :func:`~proute.geometry.batch.grown_polygon` puts every bou
 contact of a segment of P strictly inside it (by eps), so the filter almost never fails
 on the segments tracking asks about.
 
+Polygons with holes (issue 19): the grown P with holes is one Polygon whose interiors
+are the holes shrunk by eps, and the crossing number and the edge scan run over every
+ring, so ``FanSight(env.grown)`` of a :class:`~proute.geometry.holes.HoledEnvironment`
+(its ``sight``) needs nothing more. On the 27 shared polygons with holes, fans from
+interior points and from vertices of every ring: 70 of 168435 segments undecided, 0.22
+us per segment against GEOS's 3.12 (measured once, under load).
+
 Why numba (a dependency since issue 6): the test is two nested loops over ~40-200 edges
 and ~30 targets; a numpy form was estimated at ~50 us per fan in small-array calls (no
 better than GEOS; not written), pure Python would take milliseconds. :func:`proute.jit.njit`
@@ -194,7 +201,8 @@ class FanSight:
 
     def __init__(self, grown: shapely.Polygon) -> None:
         self.grown = grown
-        # (a grown simple polygon is a Polygon; anything else is left to GEOS entirely)
+        # (a grown polygon, with or without holes, is a Polygon; anything else is left
+        # to GEOS entirely)
         self._edges = _edges(grown) if grown.geom_type == "Polygon" else None
         #: Rows answered by GEOS because the filter left them undecided (diagnostics).
         self.undecided = 0

@@ -26,7 +26,7 @@ from proute.errors import InvalidPolygon, OutsidePolygon
 from proute.geometry.holes import HoledEnvironment, normalize_rings
 from proute.geometry.polygon import signed_area
 from proute.geometry.visibility import visibility_polygon
-from tests.scenes import SCENE_NAMES, SHARED_POLYGONS, scene
+from tests.scenes import SCENE_NAMES, SHARED_POLYGONS, scene, shared_polygons
 from tests.strategies import holed_polygons, random_holed_polygon, sample_points
 
 HOLED_FILES = sorted(SHARED_POLYGONS.glob("with_holes/*/*.json")) + sorted(
@@ -227,6 +227,25 @@ def test_without_holes_visibility_is_environment_s_to_the_bit(name: str) -> None
         assert np.array_equal(holed.visibility_polygon(z), visibility_polygon(env, z))
 
 
+def _small_shared_simple() -> list[Any]:
+    found = [pytest.param(v, id=name) for name, v in shared_polygons(max_n=120)]
+    return found[::4] or [_NO_SHARED]
+
+
+@pytest.mark.parametrize("vertices", _small_shared_simple())
+def test_without_holes_shared_visibility_is_environment_s_to_the_bit(
+    vertices: list[list[float]],
+) -> None:
+    env = Environment(vertices)
+    holed = HoledEnvironment(vertices)
+    rng = np.random.default_rng(8)
+    lo, hi = np.array(env.bounds[:2]), np.array(env.bounds[2:])
+    box = lo + rng.random((40, 2)) * (hi - lo)
+    queries = [*box[env.contains_points(box)][:10], *env.vertices[:: max(1, env.n // 10)]]
+    for z in queries:
+        assert np.array_equal(holed.visibility_polygon(z), visibility_polygon(env, z))
+
+
 def test_cgal_visibility2_cases_have_no_holes() -> None:
     """The CGAL Visibility_2 cases in ../shared are all simple polygons (issue 19 asks to
     test against the ones with holes: there are none), so this checks that and runs them
@@ -268,9 +287,14 @@ def _check_predicates(env: HoledEnvironment, rng: np.random.Generator, count: in
     for answer in (exact, batched):
         assert np.all(answer[sure_in]) and not np.any(answer[sure_out])
     assert sure_in.any() and sure_out.any()  # the test has teeth
-    # the fan from one point: GEOS's booleans on the grown P, to the bit
-    origin = b[0]
-    assert np.array_equal(env.sees(origin, a), env.segments_in_polygon(origin, a))
+    # the fan from one point: GEOS's booleans on the grown P, to the bit; from interior
+    # points and from vertices of every ring (on the boundary: GEOS decides those rows)
+    origins = [b[0], *env.vertices[[start for start, _ in env.rings]], env.vertices[-1]]
+    for origin in origins:
+        for targets in (a, env.vertices):
+            assert np.array_equal(
+                env.sees(origin, targets), env.segments_in_polygon(origin, targets)
+            )
 
 
 @pytest.mark.parametrize("path", _shared_params())
