@@ -204,6 +204,33 @@ def test_orientation_and_input_forms() -> None:
     assert holes == () and signed_area(outer) == 100.0
 
 
+@settings(max_examples=40, deadline=None)
+@given(polygon=holed_polygons(), which=st.integers(0, 10), flip=st.booleans())
+def test_validation_hypothesis(polygon: dict[str, Any], which: int, flip: bool) -> None:
+    """Generated polygons are accepted as drawn (any ring orientation); a hole repeated
+    overlaps itself, and a hole blown up 50x round its centroid leaves the outer ring."""
+    holes = polygon["holes"]
+    given_form = {
+        "vertices": polygon["vertices"][::-1] if flip else polygon["vertices"],
+        "holes": [h[::-1] if flip else h for h in holes],
+    }
+    outer, normal = normalize_rings(given_form)
+    assert shapely.Polygon(outer, normal).equals(shapely.Polygon(polygon["vertices"], holes))
+    k = which % len(holes)
+    with pytest.raises(InvalidPolygon) as info:
+        normalize_rings({"vertices": polygon["vertices"], "holes": [*holes, holes[k]]})
+    assert info.value.code == "holes_overlap"
+    assert info.value.details["rings"] == [k + 1, len(holes) + 1]
+    centre = np.asarray(shapely.Polygon(holes[k]).centroid.coords[0])
+    big = (centre + 50.0 * (np.asarray(holes[k]) - centre)).tolist()
+    with pytest.raises(InvalidPolygon) as info:
+        normalize_rings(
+            {"vertices": polygon["vertices"], "holes": [*holes[:k], big, *holes[k + 1 :]]}
+        )
+    assert info.value.code == "hole_outside"
+    assert info.value.details["ring"] == k + 1
+
+
 # ------------------------------------------------------------ simple polygons
 @pytest.mark.parametrize("name", SCENE_NAMES)
 def test_boundary_neighbours_are_the_modular_ones(name: str) -> None:
