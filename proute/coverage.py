@@ -46,7 +46,7 @@ from __future__ import annotations
 import heapq
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -92,6 +92,9 @@ class CoverageOptions:
     max_guards: int = 500
     max_rounds: int = 3
     time_limit_s: float = 60.0
+    loops: bool = True
+    loop_offset: float = 0.4
+    loop_points: int = 3
 
     def __post_init__(self) -> None:
         checks = (
@@ -100,6 +103,8 @@ class CoverageOptions:
             ("bend_offset", 0 <= self.bend_offset < 0.1),
             ("max_guards", 1 <= self.max_guards <= 100_000),
             ("max_rounds", 0 <= self.max_rounds <= 100),
+            ("loop_offset", 0 < self.loop_offset < 0.5),
+            ("loop_points", 1 <= self.loop_points <= 64),
             ("time_limit_s", math.isfinite(self.time_limit_s) and self.time_limit_s > 0),
         )
         for name, ok in checks:
@@ -136,7 +141,7 @@ class CoverageRoute:
     area: float
     candidates: int
     seconds: float
-    extras: dict[str, Any] = field(default_factory=dict)
+    loops: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """The plan document's ``coverage`` section (docs/api.md)."""
@@ -147,6 +152,7 @@ class CoverageRoute:
             "uncovered_area": self.uncovered_area,
             "uncovered_share": self.uncovered_area / self.area if self.area > 0 else 0.0,
             "complete": True,
+            "loops": self.loops,
         }
 
 
@@ -227,11 +233,15 @@ def uncovered_area(env: Any, points: FloatArray) -> float:
 
 
 def _greedy_cover(
-    env: Any, candidates: FloatArray, options: CoverageOptions, deadline: float
+    env: Any,
+    candidates: FloatArray,
+    options: CoverageOptions,
+    deadline: float,
+    uncovered: shapely.Geometry,
 ) -> list[FloatArray]:
-    """Guards chosen by lazy greedy set cover of P's area (module docstring, step 2)."""
+    """Guards chosen by lazy greedy set cover of the ``uncovered`` part of P's area
+    (module docstring, step 3)."""
     target = options.area_tolerance * env.area
-    uncovered = env.shape
     guards: list[FloatArray] = []
     pool = list(candidates)
     rounds = 0
@@ -284,7 +294,7 @@ def _greedy_cover(
 
 # ------------------------------------------------------------------------ connection
 def _offset_bends(env: Any, path: FloatArray, offset: float) -> FloatArray:
-    """Move interior bends of a geodesic path into P when both legs stay in P (step 3)."""
+    """Move interior bends of a geodesic path into P when both legs stay in P (step 4)."""
     if len(path) <= 2 or offset <= 0:
         return path
     out = path.copy()
@@ -296,92 +306,151 @@ def _offset_bends(env: Any, path: FloatArray, offset: float) -> FloatArray:
         if j < 0 or d[j] > env.eps:
             continue
         moved = _bisector_points(env, reflex[j : j + 1], offset)[0]
-        legs_a = np.stack([out[k - 1], moved])
-        legs_b = np.stack([moved, path[k + 1]])
-        if env.contains_point(moved) and bool(
-            env.segments_in_polygon(np.stack([legs_a[0], legs_b[0]]), np.stack([legs_a[1], legs_b[1]])).all()
-        ):
+        starts = np.stack([out[k - 1], moved])
+        ends = np.stack([moved, path[k + 1]])
+        if env.contains_point(moved) and bool(env.segments_in_polygon(starts, ends).all()):
             out[k] = moved
     return out
 
 
-def _tree_of_pieces(
-    points: FloatArray, pieces: list[tuple[int, int]], keep: set[int]
-) -> tuple[FloatArray, IntArray, dict[int, int]]:
-    """Minimum spanning tree of the pieces' graph, leaves outside ``keep`` cut (step 4).
+def _hole_loop(env: Any, ring: int, options: CoverageOptions) -> FloatArray | None:
+    """A closed route ring round hole ``ring`` inside P, or None when none fits (step 1).
 
-    Returns the tree's vertices, edges and the map old vertex index -> new index.
+    The hole's outline offset outwards (mitred) by ``loop_offset`` of its clearance (its
+    distance to the rest of the boundary, at most a tenth of diam(P)), simplified, each
+    edge split into up to ``loop_points`` pieces (attachment points for the connection);
+    the offset is halved up to four times until every vertex and edge lies in P.
     """
-    n = len(points)
-    if not pieces:
-        only = sorted(keep)[:1]
-        return points[only], np.zeros((0, 2), dtype=np.int64), {only[0]: 0} if only else {}
-    a = np.array([p[0] for p in pieces], dtype=np.int64)
-    b = np.array([p[1] for p in pieces], dtype=np.int64)
-    w = np.hypot(*(points[a] - points[b]).T) + 1e-300  # csgraph drops explicit zeros
-    graph = coo_matrix((w, (a, b)), shape=(n, n)).tocsr()
-    mst = minimum_spanning_tree(graph + graph.T).tocoo()
-    edges = {(min(i, j), max(i, j)) for i, j in zip(mst.row.tolist(), mst.col.tolist(), strict=True)}
-    # cut leaves that are not guards, repeatedly (bounded: each pass removes >= 1 vertex)
-    for _ in range(n):
-        degree: dict[int, int] = {}
-        for i, j in edges:
-            degree[i] = degree.get(i, 0) + 1
-            degree[j] = degree.get(j, 0) + 1
-        leaves = {v for v, d in degree.items() if d == 1 and v not in keep}
-        if not leaves:
-            break
-        edges = {e for e in edges if e[0] not in leaves and e[1] not in leaves}
-    used = sorted({v for e in edges for v in e} | keep)
-    index = {v: k for k, v in enumerate(used)}
-    tree_edges = np.array(sorted((index[i], index[j]) for i, j in edges), dtype=np.int64)
-    return points[used], tree_edges.reshape(-1, 2), index
+    hole = shapely.Polygon(env.ring(ring))
+    others = [shapely.LinearRing(env.ring(0))] + [
+        shapely.LinearRing(env.ring(k)) for k in range(1, len(env.rings)) if k != ring
+    ]
+    clearance = float(shapely.distance(hole, shapely.union_all(others)))
+    d = min(options.loop_offset * clearance, 0.1 * env.diam)
+    for _ in range(5):
+        if d <= 100 * env.eps:
+            return None
+        grown = shapely.buffer(hole, d, join_style="mitre", mitre_limit=2.0)
+        outline = shapely.simplify(grown.exterior, 0.05 * d)
+        corners = np.asarray(outline.coords, dtype=float)[:-1]
+        nxt = np.roll(corners, -1, axis=0)
+        if (
+            len(corners) >= 3
+            and env.contains(corners).all()
+            and env.segments_in_polygon(corners, nxt).all()
+        ):
+            t = np.arange(options.loop_points) / options.loop_points
+            pts = corners[:, None, :] + t[None, :, None] * (nxt - corners)[:, None, :]
+            return np.asarray(pts.reshape(-1, 2), dtype=float)
+        d *= 0.5
+    return None
 
 
-def _connect(env: Any, guards: FloatArray, offset: float) -> tuple[FloatArray, IntArray, list[int]]:
-    """The guards joined by a geodesic minimum spanning tree (module docstring, 3-4)."""
-    k = len(guards)
-    if k == 1:
-        return guards.copy(), np.zeros((0, 2), dtype=np.int64), [0]
-    dist = np.asarray(env.geodesic_distances(guards, guards), dtype=float)
-    if not np.isfinite(dist).all():
-        raise PlannerExhausted(
-            "two guards of the cover have no path between them in P", code="coverage_exhausted"
-        )
-    mst = minimum_spanning_tree(np.maximum(dist, 1e-300) * (1 - np.eye(k))).tocoo()
-    keys: dict[tuple[int, int], int] = {}
-    points: list[FloatArray] = []
+class _Graph:
+    """Route vertices merged within eps, and undirected edges between them."""
 
-    def vertex(p: FloatArray) -> int:
-        key = (round(float(p[0]) / env.eps), round(float(p[1]) / env.eps))
-        if key not in keys:
-            keys[key] = len(points)
-            points.append(np.asarray(p, dtype=float))
-        return keys[key]
+    def __init__(self, eps: float) -> None:
+        self.eps = eps
+        self.keys: dict[tuple[int, int], int] = {}
+        self.points: list[FloatArray] = []
+        self.edges: set[tuple[int, int]] = set()
 
-    guard_ids = [vertex(g) for g in guards]
-    pieces: set[tuple[int, int]] = set()
-    for i, j in sorted(zip(mst.row.tolist(), mst.col.tolist(), strict=True)):
-        path = _offset_bends(env, np.asarray(env.geodesic_path(guards[i], guards[j]), dtype=float), offset)
-        ids = [vertex(p) for p in path]
-        ids[0], ids[-1] = guard_ids[i], guard_ids[j]
-        for a, b in zip(ids[:-1], ids[1:], strict=True):
+    def vertex(self, p: FloatArray) -> int:
+        key = (round(float(p[0]) / self.eps), round(float(p[1]) / self.eps))
+        if key not in self.keys:
+            self.keys[key] = len(self.points)
+            self.points.append(np.asarray(p, dtype=float))
+        return self.keys[key]
+
+    def polyline(self, pts: FloatArray, closed: bool = False) -> list[int]:
+        ids = [self.vertex(p) for p in pts]
+        ring = [*ids, ids[0]] if closed else ids
+        for a, b in zip(ring[:-1], ring[1:], strict=True):
             if a != b:
-                pieces.add((min(a, b), max(a, b)))
-    pts = np.asarray(points, dtype=float)
-    verts, edges, index = _tree_of_pieces(pts, sorted(pieces), set(guard_ids))
-    n_comp, _ = connected_components(
-        coo_matrix(
-            (np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(len(verts), len(verts))
-        ),
-        directed=False,
-    )
-    if n_comp != 1:
-        raise PlannerExhausted(
-            f"the guards' paths do not join into one tree ({n_comp} parts)",
-            code="coverage_exhausted",
+                self.edges.add((min(a, b), max(a, b)))
+        return ids
+
+
+def _neighbour_pairs(cost: FloatArray, nearest: int = 3) -> list[tuple[int, int]]:
+    """Pairs of nodes to join: each node with its ``nearest`` nearest under ``cost``,
+    and a minimum spanning tree (so the route is connected).
+
+    Why more than a tree: measured on openplan-33-2, a spanning tree (and the relative
+    neighbourhood graph) of the loops left the space between two loops without a route,
+    and an intruder there could threaten both; the pursuit game then certified no speed.
+    """
+    k = len(cost)
+    pairs: set[tuple[int, int]] = set()
+    for a in range(k):
+        for b in np.argsort(cost[a], kind="stable")[:nearest].tolist():
+            if b != a and np.isfinite(cost[a, b]):
+                pairs.add((min(a, b), max(a, b)))
+    # csgraph drops explicit zeros: distinct nodes are never at distance 0 in P
+    weights = np.where(np.eye(k, dtype=bool), 0.0, np.maximum(cost, 1e-300))
+    mst = minimum_spanning_tree(weights).tocoo()
+    pairs |= {(min(a, b), max(a, b)) for a, b in zip(mst.row.tolist(), mst.col.tolist(), strict=True)}
+    return sorted(pairs)
+
+
+def _join(
+    env: Any, loops: list[FloatArray], guards: FloatArray, offset: float
+) -> tuple[FloatArray, IntArray, list[int]]:
+    """Loops and guards joined into one connected route graph (module docstring, step 4).
+
+    Nodes are the loops (each its ring of points) and the guards; the cost of joining two
+    nodes is the geodesic distance between their nearest points, and every pair of the
+    nodes' relative neighbourhood graph (:func:`_neighbour_pairs`) is joined by that
+    geodesic path. So two loops are joined across the space between them (where the guard
+    must be to watch it), not round a far corner, and every two neighbouring loops are
+    joined: measured on openplan-33-2, a spanning tree of the loops left the space between
+    two of them without a route, and an intruder there could threaten both.
+    """
+    nodes = [*loops, *(g[None, :] for g in guards)]
+    graph = _Graph(env.eps)
+    guard_ids = [graph.vertex(g) for g in guards]
+    for loop in loops:
+        graph.polyline(loop, closed=True)
+    k = len(nodes)
+    if k > 1:
+        pts = np.vstack(nodes)
+        owner = np.repeat(np.arange(k), [len(n) for n in nodes])
+        dist = np.asarray(env.geodesic_distances(pts, pts), dtype=float)
+        cost = np.full((k, k), np.inf)
+        pick: dict[tuple[int, int], tuple[int, int]] = {}
+        for a in range(k):
+            ia = np.nonzero(owner == a)[0]
+            for b in range(a + 1, k):
+                ib = np.nonzero(owner == b)[0]
+                sub = dist[np.ix_(ia, ib)]
+                flat = int(np.argmin(sub))
+                cost[a, b] = cost[b, a] = float(sub.flat[flat])
+                pick[(a, b)] = (int(ia[flat // len(ib)]), int(ib[flat % len(ib)]))
+        if not np.isfinite(cost[np.triu_indices(k, 1)]).all():
+            raise PlannerExhausted(
+                "two parts of the route have no path between them in P",
+                code="coverage_exhausted",
+            )
+        for a, b in _neighbour_pairs(cost):
+            i, j = pick[(a, b)]
+            path = np.asarray(env.geodesic_path(pts[i], pts[j]), dtype=float)
+            path = _offset_bends(env, path, offset)
+            path[0], path[-1] = pts[i], pts[j]
+            graph.polyline(path)
+    verts = np.asarray(graph.points, dtype=float).reshape(-1, 2)
+    edges = np.array(sorted(graph.edges), dtype=np.int64).reshape(-1, 2)
+    if len(verts) > 1:
+        n_comp, _ = connected_components(
+            coo_matrix(
+                (np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(len(verts), len(verts))
+            ),
+            directed=False,
         )
-    return verts, edges, sorted({index[g] for g in guard_ids})
+        if n_comp != 1:
+            raise PlannerExhausted(
+                f"the route's parts do not join into one graph ({n_comp} parts)",
+                code="coverage_exhausted",
+            )
+    return verts, edges, sorted(set(guard_ids))
 
 
 def coverage_route(
@@ -411,9 +480,19 @@ def coverage_route(
     options = options or CoverageOptions()
     deadline = started + options.time_limit_s
     rng = np.random.default_rng(seed)
+    loops = [] if not options.loops else [_hole_loop(env, r, options) for r in range(1, len(env.rings))]
+    rings = [loop for loop in loops if loop is not None]
+    uncovered = env.shape
+    if rings:
+        seen = shapely.union_all([_visibility(env, p) for p in np.vstack(rings)])
+        uncovered = shapely.difference(env.shape, seen)
     candidates = _candidates(env, options, rng)
-    guards = np.asarray(_greedy_cover(env, candidates, options, deadline), dtype=float)
-    verts, edges, guard_ids = _connect(env, guards, options.bend_offset * env.diam)
+    guards = np.asarray(
+        _greedy_cover(env, candidates, options, deadline, uncovered), dtype=float
+    ).reshape(-1, 2)
+    if not rings and len(guards) == 0:  # P seen whole from nowhere yet: one candidate
+        guards = candidates[:1]
+    verts, edges, guard_ids = _join(env, rings, guards, options.bend_offset * env.diam)
     route = Route(verts, edges)
     if len(edges) and not bool(env.segments_in_polygon(verts[edges[:, 0]], verts[edges[:, 1]]).all()):
         raise PlannerExhausted("a route edge leaves P (geodesic path)", code="coverage_exhausted")
@@ -425,4 +504,5 @@ def coverage_route(
         area=float(env.area),
         candidates=len(candidates),
         seconds=time.perf_counter() - started,
+        loops=len(rings),
     )

@@ -102,7 +102,7 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 from scipy import sparse
-from scipy.sparse.csgraph import shortest_path
+from scipy.sparse.csgraph import connected_components, shortest_path
 
 from proute.errors import InvalidOption
 from proute.geometry import Environment
@@ -430,6 +430,7 @@ class GameGrid:
     refine: int
     refine_rounds: int
     seconds: float
+    tree_edges: tuple[IntArray, ...] = ()
 
     @property
     def step_durations(self) -> FloatArray:
@@ -476,9 +477,36 @@ class GameGrid:
 
     @cached_property
     def sample_tree(self) -> TreeIndex:
-        """Path queries on the sample tree."""
-        d = self.samples[self.sample_edges[:, 1]] - self.samples[self.sample_edges[:, 0]]
-        return TreeIndex(self.n_samples, self.sample_edges, np.hypot(d[:, 0], d[:, 1]))
+        """Path queries on the sample tree (the first spanning tree of a route with cycles)."""
+        return self.trees[0][0]
+
+    @property
+    def n_trees(self) -> int:
+        """Spanning trees the conservative game moves along (1 for a tree route)."""
+        return max(1, len(self.tree_edges))
+
+    @cached_property
+    def trees(self) -> tuple[tuple[TreeIndex, FloatArray], ...]:
+        """Per spanning tree of the sample graph: its path index and (G, G) distances.
+
+        A tree route has one, the sample tree itself, with :attr:`distances`. A route with
+        cycles (issue 19, round a pillar) has two spanning trees cut at far-apart edges of
+        every cycle (:func:`_spanning_trees`): the conservative game's moves are tree
+        paths, each sound in its own tree, and a short move on a cycle avoids one of the
+        two cuts.
+        """
+        if not self.tree_edges:
+            edges = self.sample_edges
+            d = self.samples[edges[:, 1]] - self.samples[edges[:, 0]]
+            index = TreeIndex(self.n_samples, edges, np.hypot(d[:, 0], d[:, 1]))
+            return ((index, self.distances),)
+        out = []
+        for keep in self.tree_edges:
+            edges = self.sample_edges[keep]
+            d = self.samples[edges[:, 1]] - self.samples[edges[:, 0]]
+            index = TreeIndex(self.n_samples, edges, np.hypot(d[:, 0], d[:, 1]))
+            out.append((index, _tree_distances(self.samples, edges)))
+        return tuple(out)
 
     @cached_property
     def _cell_tree(self) -> shapely.STRtree:
@@ -709,6 +737,67 @@ def _tree_distances(samples: FloatArray, sample_edges: IntArray) -> FloatArray:
     return shortest_path(graph, method="D", directed=False)
 
 
+def _spanning_trees(samples: FloatArray, sample_edges: IntArray) -> tuple[IntArray, ...]:
+    """Two spanning trees of a sample graph with cycles, as indices into ``sample_edges``.
+
+    Empty when the graph is a forest (the route is a tree: the sample tree is the only
+    one, and nothing changes). Else the first is the shortest-path tree from sample 0;
+    each edge it leaves out closes one fundamental cycle, and the second tree puts that
+    edge back and cuts the cycle's edge half the cycle's length away instead. A path
+    shorter than half of a cycle cannot hold both cuts of that cycle, so every such move
+    lies in one of the two trees. When the second set of cuts does not give a spanning
+    tree (cycles sharing edges), only the first tree is returned: fewer moves, still
+    sound.
+    """
+    g = len(samples)
+    if len(sample_edges) == 0:
+        return ()
+    w = np.hypot(*(samples[sample_edges[:, 1]] - samples[sample_edges[:, 0]]).T)
+    n_comp, _ = connected_components(
+        sparse.csr_array(
+            (np.ones(len(sample_edges)), (sample_edges[:, 0], sample_edges[:, 1])), shape=(g, g)
+        ),
+        directed=False,
+    )
+    if len(sample_edges) == g - n_comp:
+        return ()  # a forest
+    graph = sparse.csr_array(
+        (np.maximum(w, 1e-300), (sample_edges[:, 0], sample_edges[:, 1])), shape=(g, g)
+    )
+    _, pred = shortest_path(
+        graph, method="D", directed=False, indices=0, return_predecessors=True
+    )
+    row = np.asarray(pred).ravel()
+    key = {(min(a, b), max(a, b)): k for k, (a, b) in enumerate(sample_edges.tolist())}
+    in_first = np.zeros(len(sample_edges), dtype=bool)
+    for v in range(g):
+        u = int(row[v])
+        if u >= 0:
+            in_first[key[(min(u, v), max(u, v))]] = True
+    if in_first.sum() != g - 1:
+        return ()  # several components: the game's other parts assume one sample tree
+    first = np.nonzero(in_first)[0]
+    index = TreeIndex(g, sample_edges[first], w[first])
+    second = in_first.copy()
+    for e in np.nonzero(~in_first)[0]:
+        a, b = (int(x) for x in sample_edges[e])
+        path = index.path(a, b)  # the cycle: a .. b along the tree, then back by e
+        cum = np.r_[0.0, np.cumsum(np.hypot(*np.diff(samples[path], axis=0).T))]
+        half = 0.5 * (cum[-1] + w[e])
+        j = int(np.clip(np.searchsorted(cum, half - 0.5 * w[e]), 1, len(path) - 1))
+        u, v = path[j - 1], path[j]
+        second[e] = True
+        second[key[(min(u, v), max(u, v))]] = False
+    tree = sample_edges[second]
+    n2, _ = connected_components(
+        sparse.csr_array((np.ones(len(tree)), (tree[:, 0], tree[:, 1])), shape=(g, g)),
+        directed=False,
+    )
+    if second.sum() != g - 1 or n2 != 1:
+        return (first,)
+    return (first, np.nonzero(second)[0])
+
+
 def _visibility(env: Environment, samples: FloatArray, targets: FloatArray) -> BoolArray:
     """(G, T) line of sight from every sample to every target."""
     cones = _Cones.of(env)
@@ -911,7 +1000,8 @@ def build_grid(
             f"substeps must be an integer in [1, 64], got {substeps!r}", field="substeps"
         )
     samples, sample_edges, owner = _samples(route, delta)
-    distances = _tree_distances(samples, sample_edges)
+    distances = _tree_distances(samples, sample_edges)  # graph distances with cycles
+    tree_edges = _spanning_trees(samples, sample_edges)
     cells, nominal, sides = _grid_cells(env, h)
     done: list[tuple[NDArray[np.object_], FloatArray, FloatArray, BoolArray, BoolArray]] = []
     for depth in range(max_split + 1):
@@ -1003,6 +1093,7 @@ def build_grid(
         refine=int(refine),
         refine_rounds=rounds,
         seconds=time.perf_counter() - start,
+        tree_edges=tree_edges,
     )
 
 

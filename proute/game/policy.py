@@ -42,8 +42,8 @@ from .solve import (
     _game_components,
     _initial,
     _plans,
-    _reach_matrix,
     _stages,
+    _tree_reaches,
 )
 
 __all__ = ["GameMove", "GamePolicy"]
@@ -183,11 +183,7 @@ class GamePolicy:
         )
         self._chains: list[list[NDArray[np.bool_]]] = []
         if game == "conservative":
-            reaches = {
-                k: _reach_matrix(grid, float(self.radii[k]) / grid.substeps)
-                for k in range(len(self.radii))
-                if self.radii[k] == self.radii[k]
-            }
+            reaches = _tree_reaches(grid, self.radii)
             # per level: W_0 .. W_K of the fixed point (the chains the decisions follow)
             comps = self._comps
             assert comps is not None  # the conservative game's path moves need them
@@ -247,9 +243,9 @@ class GamePolicy:
             k = int(grid.cell_step[lv, c])
             if not self.radii[k] == self.radii[k] or not self._chains[lv][0][g, c]:
                 continue
-            waypoints = self._chain(lv, k, g, c)
-            if waypoints is not None:
-                return self._move(g, waypoints, c, k, True, "safe")
+            found = self._chain(lv, k, g, c)
+            if found is not None:
+                return self._move(g, found[0], c, k, True, "safe", found[1])
         k = int(np.nanargmax(np.where(self.radii == self.radii, self.periods, np.nan)))
         reach = dist <= float(self.radii[k]) * (1 + 1e-12) + grid.env.eps
         ok = reach & self.fixed_point.safe[:, c]
@@ -282,36 +278,55 @@ class GamePolicy:
         target = int(cand[np.argmin(dist[cand])])
         return self._move(g, (target,), c, 0, reason == "safe", reason)
 
-    def _chain(self, lv: int, k: int, g: int, c: int) -> tuple[int, ...] | None:
-        """The sub-step ends g_1 .. g_K of a safe step from ``(g, c)`` at level lv.
+    def _chain(
+        self, lv: int, k: int, g: int, c: int
+    ) -> tuple[tuple[int, ...], tuple[int, ...]] | None:
+        """The sub-step ends g_1 .. g_K of a safe step from ``(g, c)`` at level lv, and
+        the spanning tree each sub-step walks along.
 
-        Each g_j is the nearest sample within a sub-step's reach, in the component of
-        the sub-step's mask holding the previous end, with ``W_j[g_j, c]`` (so a g_j
-        exists whenever ``W_{j-1}`` holds at the previous end).
+        Each g_j is the nearest sample within a sub-step's reach along some spanning tree
+        (one for a tree route), in that tree's component of the sub-step's mask holding
+        the previous end, with ``W_j[g_j, c]`` (so a g_j exists whenever ``W_{j-1}``
+        holds at the previous end: :func:`proute.game.solve._move_any`).
         """
         grid = self.grid
         radius = float(self.radii[k]) / grid.substeps * (1 + 1e-12) + grid.env.eps
         chain = self._chains[lv]
         comps = self._comps
         assert comps is not None  # only the conservative game walks chains
-        here, out = g, []
+        here, out, trees = g, [], []
         for j in range(grid.substeps):
-            label = comps[lv][j].label[:, c]
-            if label[here] < 0:
+            best: tuple[float, int, int] | None = None
+            for t in range(grid.n_trees):
+                label = comps[lv][j][t].label[:, c]
+                if label[here] < 0:
+                    continue
+                dist = grid.trees[t][1][here]
+                ok = (dist <= radius) & (label == label[here]) & chain[j + 1][:, c]
+                if not ok.any():
+                    continue
+                cand = np.nonzero(ok)[0]
+                pick = int(cand[np.argmin(dist[cand])])
+                if best is None or dist[pick] < best[0]:
+                    best = (float(dist[pick]), pick, t)
+            if best is None:
                 return None
-            dist = grid.distances[here]
-            ok = (dist <= radius) & (label == label[here]) & chain[j + 1][:, c]
-            if not ok.any():
-                return None
-            cand = np.nonzero(ok)[0]
-            here = int(cand[np.argmin(dist[cand])])
+            here = best[1]
             out.append(here)
-        return tuple(out)
+            trees.append(best[2])
+        return tuple(out), tuple(trees)
 
     def _move(
-        self, g: int, waypoints: tuple[int, ...], c: int, step: int, safe: bool, reason: str
+        self,
+        g: int,
+        waypoints: tuple[int, ...],
+        c: int,
+        step: int,
+        safe: bool,
+        reason: str,
+        trees: tuple[int, ...] | None = None,
     ) -> GameMove:
-        walk = self._walk(g, waypoints)
+        walk = self._walk(g, waypoints, trees)
         p = self.grid.samples[walk[-1]]
         return GameMove(
             walk[-1],
@@ -324,11 +339,18 @@ class GamePolicy:
             waypoints,
         )
 
-    def _walk(self, g: int, waypoints: tuple[int, ...]) -> list[int]:
-        """The sample walk g -> g_1 -> ... (tree paths joined)."""
+    def _walk(
+        self, g: int, waypoints: tuple[int, ...], trees: tuple[int, ...] | None = None
+    ) -> list[int]:
+        """The sample walk g -> g_1 -> ... (tree paths joined; ``trees[j]`` the spanning
+        tree of the j-th leg, default the one with the shortest leg)."""
         walk = [g]
-        for w in waypoints:
-            walk += self.grid.sample_tree.path(walk[-1], w)[1:]
+        for j, w in enumerate(waypoints):
+            if trees is not None:
+                t = trees[j]
+            else:
+                t = int(np.argmin([d[walk[-1], w] for _, d in self.grid.trees]))
+            walk += self.grid.trees[t][0].path(walk[-1], w)[1:]
         return walk
 
     def walk_length(self, path: list[int]) -> float:
@@ -487,9 +509,9 @@ class GamePolicy:
         speed = self.grid.intruder_speed
         limit = speed * self.dt * (1.0 + 1e-6) + 10.0 * env.eps
         straight = float(np.hypot(*(x_new - x_prev)))
-        if straight <= limit and env.sees(x_prev, x_new):
+        if straight <= limit and env.segment_in_polygon(x_prev, x_new):
             return
-        travelled = straight if straight > limit else env.geodesic.point_distance(x_prev, x_new)
+        travelled = straight if straight > limit else env.geodesic_distance(x_prev, x_new)
         if travelled > limit:
             raise InvalidState(
                 f"the intruder moved {travelled:.6g} (geodesic) from {x_prev.tolist()} to "

@@ -152,11 +152,12 @@ class _Components:
     cell: IntArray  # (count,) the cell of each component
 
 
-def _components(grid: GameGrid, mask: BoolArray) -> _Components:
+def _components(grid: GameGrid, mask: BoolArray, tree: int = 0) -> _Components:
+    """Components of ``mask`` (G, C) along spanning tree ``tree`` of the sample graph."""
     n_g, n_c = mask.shape
     parent = np.arange(n_g)
     if grid.n_samples > 1:
-        index = grid.sample_tree
+        index = grid.trees[tree][0]
         parent = np.where(index.parent >= 0, index.parent, np.arange(n_g))
     up = np.where(mask & mask[parent], parent[:, None], np.arange(n_g)[:, None]).astype(np.int64)
     for _ in range(max(1, math.ceil(math.log2(max(n_g, 2)))) + 1):
@@ -168,13 +169,16 @@ def _components(grid: GameGrid, mask: BoolArray) -> _Components:
     return _Components(label, len(uniq), (uniq % max(n_c, 1)).astype(np.int64))
 
 
-def _reach_matrix(grid: GameGrid, radius: float) -> Any:
-    """(G, G) float32: sample g' within tree distance ``radius`` of g.
+def _reach_matrix(grid: GameGrid, radius: float, tree: int | None = None) -> Any:
+    """(G, G) float32: sample g' within distance ``radius`` of g.
 
+    The distance along the sample graph (``tree`` None; the sample tree's for a tree
+    route), or along spanning tree ``tree`` (the conservative game's moves, issue 19).
     Sparse (CSR) when under a tenth of the pairs are within reach (short sub-steps), as
     the products with it then cost nnz * Q instead of G^2 * Q.
     """
-    near = grid.distances <= radius * (1 + 1e-12) + grid.env.eps
+    dist = grid.distances if tree is None else grid.trees[tree][1]
+    near = dist <= radius * (1 + 1e-12) + grid.env.eps
     if near.mean() < 0.1:
         return sparse.csr_array(near.astype(np.float32))
     return near.astype(np.float32)
@@ -185,21 +189,55 @@ def _check_time(deadline: float) -> None:
         raise _Timeout
 
 
-#: Per level and sub-step: the components of ``sub_sees[l, j]`` and, per step duration
-#: index k in use, the components whose cell has that duration at level l.
-_Plan = list[list[tuple[_Components, list[tuple[int, IntArray]]]]]
+#: Components per level, sub-step and spanning tree (``[lv][j][t]``; one tree for a
+#: tree route).
+_Comps = tuple[tuple[tuple[_Components, ...], ...], ...]
+#: Per level, sub-step and spanning tree: the components of ``sub_sees[l, j]`` and, per
+#: step duration index k in use, the components whose cell has that duration at level l.
+_Plan = list[list[list[tuple[_Components, list[tuple[int, IntArray]]]]]]
+#: Per step duration index k, the reach matrix of each spanning tree.
+_Reaches = Mapping[int, tuple[Any, ...]]
 
 
-def _plans(grid: GameGrid, comps: tuple[tuple[_Components, ...], ...], radii: Any) -> _Plan:
+def _plans(grid: GameGrid, comps: _Comps, radii: Any) -> _Plan:
     usable = [k for k in range(len(radii)) if radii[k] == radii[k]]
     out: _Plan = []
     for lv, row in enumerate(comps):
         subs = []
-        for comp in row:
-            comp_step = grid.cell_step[lv][comp.cell]
-            groups = [(k, np.nonzero(comp_step == k)[0]) for k in usable]
-            subs.append((comp, [(k, cols) for k, cols in groups if cols.size]))
+        for per_tree in row:
+            trees = []
+            for comp in per_tree:
+                comp_step = grid.cell_step[lv][comp.cell]
+                groups = [(k, np.nonzero(comp_step == k)[0]) for k in usable]
+                trees.append((comp, [(k, cols) for k, cols in groups if cols.size]))
+            subs.append(trees)
         out.append(subs)
+    return out
+
+
+def _tree_reaches(grid: GameGrid, radii: Any) -> _Reaches:
+    """The conservative game's sub-step reach along every spanning tree, per duration."""
+    return {
+        k: tuple(
+            _reach_matrix(grid, float(radii[k]) / grid.substeps, tree=t)
+            for t in range(grid.n_trees)
+        )
+        for k in range(len(radii))
+        if radii[k] == radii[k]
+    }
+
+
+def _move_any(
+    trees: list[tuple[_Components, list[tuple[int, IntArray]]]],
+    reaches: _Reaches,
+    good: BoolArray,
+) -> BoolArray:
+    """:func:`_move` along any spanning tree (each tree's moves are real route paths)."""
+    out: BoolArray | None = None
+    for t, (comp, groups) in enumerate(trees):
+        hit = _move(comp, groups, {k: r[t] for k, r in reaches.items()}, good)
+        out = hit if out is None else out | hit
+    assert out is not None
     return out
 
 
@@ -215,17 +253,27 @@ def _move(
     n_g, n_c = good.shape
     label = comp.label
     gi, ci = np.nonzero(good & (label >= 0))
-    expanded = np.zeros((n_g, comp.count), dtype=np.float32)
-    expanded[gi, label[gi, ci]] = 1.0
+    # (G, Q) indicator of the good samples of each component, sparse: a component holds
+    # a few samples, and only components holding one can be reached (the products are
+    # sums of ones, exact in float32, so this gives the dense product's booleans)
+    expanded = sparse.csc_array(
+        (np.ones(len(gi), dtype=np.float32), (gi, label[gi, ci])), shape=(n_g, comp.count)
+    )
     hit = np.zeros((n_g, comp.count), dtype=bool)
     for k, cols in groups:
-        hit[:, cols] = (reaches[k] @ expanded[:, cols]) > 0.5  # (G, Q_k)
+        sub = expanded[:, cols]
+        used = np.diff(sub.indptr) > 0
+        if not used.any():
+            continue
+        prod = reaches[k] @ sub[:, used]  # (G, Q_k used)
+        dense = prod.toarray() if sparse.issparse(prod) else np.asarray(prod)
+        hit[:, cols[used]] = dense > 0.5
     rows = np.broadcast_to(np.arange(n_g)[:, None], (n_g, n_c))
     return np.where(label >= 0, hit[rows, np.maximum(label, 0)], False)
 
 
 def _stages(
-    grid: GameGrid, safe: BoolArray, plans: _Plan, reaches: Mapping[int, Any]
+    grid: GameGrid, safe: BoolArray, plans: _Plan, reaches: _Reaches
 ) -> list[list[BoolArray]]:
     """Per level, ``W_0 .. W_K`` (G, C) of the conservative game at safe set ``safe``.
 
@@ -237,13 +285,13 @@ def _stages(
     unsafe = (~safe).T.astype(np.float32)
     out = []
     for lv, subs in enumerate(plans):
-        if not any(groups for _, groups in subs):
+        if not any(groups for trees in subs for _, groups in trees):
             out.append([np.zeros_like(safe)] * (grid.substeps + 1))
             continue
         w = ((grid.level_reach[lv] @ unsafe).T < 0.5) & grid.sub_sees[lv, -1]
         chain = [w]
-        for comp, groups in reversed(subs):
-            w = _move(comp, groups, reaches, w)
+        for trees in reversed(subs):
+            w = _move_any(trees, reaches, w)
             chain.append(w)
         out.append(chain[::-1])
     return out
@@ -254,7 +302,7 @@ def _fixed_point(
     game: Game,
     radii: Any,
     start: BoolArray,
-    comps: tuple[tuple[_Components, ...], ...] | None,
+    comps: _Comps | None,
     deadline: float,
     stop_when_infeasible: bool = True,
 ) -> SafeSet:
@@ -274,11 +322,7 @@ def _fixed_point(
         reach = _reach_matrix(grid, float(r[0]))
     else:
         assert comps is not None
-        reaches = {
-            k: _reach_matrix(grid, float(r[k]) / grid.substeps)
-            for k in range(len(r))
-            if r[k] == r[k]
-        }
+        reaches = _tree_reaches(grid, r)
         plans = _plans(grid, comps, r)
     for rounds in range(1, n_g * n_c + 2):
         _check_time(deadline)
@@ -301,24 +345,28 @@ def _fixed_point(
     return SafeSet(game, float(r[0]), s, bool(s.any(axis=0).all()), rounds)
 
 
-def _game_components(grid: GameGrid, game: Game) -> tuple[tuple[_Components, ...], ...] | None:
+def _game_components(grid: GameGrid, game: Game) -> _Comps | None:
     """The sample-forest components a game's path moves need (None for the estimate)."""
     if game in ("estimate", "reactive"):
         return None
     return _all_components(grid)
 
 
-def _all_components(grid: GameGrid) -> tuple[tuple[_Components, ...], ...]:
-    """Components of every level's and sub-step's mask (``grid.sub_sees``)."""
+def _all_components(grid: GameGrid) -> _Comps:
+    """Components of every level's and sub-step's mask (``grid.sub_sees``), per tree."""
     return tuple(
-        tuple(_components(grid, grid.sub_sees[lv, j]) for j in range(grid.substeps))
+        tuple(
+            tuple(_components(grid, grid.sub_sees[lv, j], t) for t in range(grid.n_trees))
+            for j in range(grid.substeps)
+        )
         for lv in range(len(grid.reach_levels))
     )
 
 
 def _level_radii(grid: GameGrid, game: Game, guard_speed: float) -> NDArray[np.float64]:
     """The guard's reach per step at ``guard_speed``: v_g tau, or v_g times each duration."""
-    cap = float(grid.distances.max()) + 1.0
+    # beyond every distance along the graph and along each spanning tree nothing changes
+    cap = max(float(d.max()) for d in [grid.distances] + [t[1] for t in grid.trees]) + 1.0
     if game in ("estimate", "reactive"):
         return np.array([min(guard_speed * grid.tau, cap)])
     return np.minimum(guard_speed * grid.step_durations, cap)
