@@ -3,8 +3,9 @@
 Usage: ``python bench/holes.py [--max-outer 60] [--steps 2000] [--factors 1.1,0.5]
 [--time-limit 60] [--only NAME] [--intruders random_waypoints,greedy_escape,margin_race]``
 
-Polygons: ``../shared/polygons/buildings/openplan-*`` and ``../shared/polygons/with_holes/*``
-with at most ``--max-outer`` outer vertices. Each is planned through
+Polygons: two generated rooms (one and two square pillars: ``GENERATED``), then
+``../shared/polygons/buildings/openplan-*`` and ``../shared/polygons/with_holes/*`` with at
+most ``--max-outer`` outer vertices. Each is planned through
 :func:`optim.pipeline.plan_document` as POST /plan does (seed 1, ``--time-limit`` for the
 whole plan, refinement asked for: routes with holes are not refined and the document
 says so).
@@ -41,20 +42,35 @@ sys.path.insert(0, str(ROOT))
 POLYGONS = ROOT / ".." / "shared" / "polygons"
 
 
+def _square(cx: float, cy: float, r: float) -> list[list[float]]:
+    return [[cx - r, cy - r], [cx + r, cy - r], [cx + r, cy + r], [cx - r, cy + r]]
+
+
+#: Generated rooms (not shared): where a loop per pillar is enough for the game.
+GENERATED = {
+    "gen-pillar-room": {
+        "type": "Polygon",
+        "coordinates": [[[0, 0], [10, 0], [10, 10], [0, 10]], _square(5, 5, 1)],
+    },
+    "gen-two-pillars": {
+        "type": "Polygon",
+        "coordinates": [[[0, 0], [20, 0], [20, 10], [0, 10]], _square(5, 5, 1), _square(15, 5, 1)],
+    },
+}
+
+
 def _polygons(max_outer: int, only: str | None) -> list[tuple[str, dict[str, Any]]]:
+    out = [(k, v) for k, v in GENERATED.items() if not only or only in k]
     files = sorted((POLYGONS / "buildings").glob("openplan-*.json")) + sorted(
         (POLYGONS / "with_holes").glob("*/*.json")
     )
-    out = []
     for f in files:
         data = json.loads(f.read_text())
         if not data.get("holes") or len(data["vertices"]) > max_outer:
             continue
         if only and only not in f.stem:
             continue
-        out.append(
-            (f.stem, {"type": "Polygon", "coordinates": [data["vertices"], *data["holes"]]})
-        )
+        out.append((f.stem, {"type": "Polygon", "coordinates": [data["vertices"], *data["holes"]]}))
     return out
 
 
@@ -128,9 +144,7 @@ def table_simulation(args: argparse.Namespace, plans: list[tuple[str, dict[str, 
     factors = [float(f) for f in args.factors.split(",")]
     intruders = [s.strip() for s in args.intruders.split(",") if s.strip()]
     print()
-    print(
-        f"certified game policy, {args.steps} steps, seed 1, guard at factor x v_conservative"
-    )
+    print(f"certified game policy, {args.steps} steps, seed 1, guard at factor x v_conservative")
     print(
         f"{'polygon':40s} {'factor':>6s} {'dt':>6s} {'v_g':>7s} {'intruder':>17s} "
         f"{'LOS':>6s} {'first':>6s} {'max_v':>7s} off cap intr safe"

@@ -26,7 +26,7 @@ from typing import Any, ClassVar
 
 from optim.refine import refine as refine_route
 from proute.document import coverage_plan_to_dict, finish_document, finite, route_to_dict
-from proute.errors import InvalidOption, OutsidePolygon, ProuteError
+from proute.errors import InvalidOption, OutsidePolygon, PlannerExhausted, ProuteError
 from proute.geometry import Environment
 from proute.geometry.holes import HoledEnvironment
 from proute.pipeline import Stage, plan
@@ -230,32 +230,41 @@ def _plan_holes(
     done.append({"name": "coverage", "seconds": cover.seconds, "v_prime": None})
     report("game", 0.4)
     left = max(budget - (time.perf_counter() - started), 1e-3)
-    game = game_speed(
-        env,
-        cover.route,
-        intruder_speed=intruder_speed,
-        resolution=game_resolution,
-        time_limit_s=left,
-        **(game_grid or {}),
-    )
+    warnings: list[dict[str, str]] = []
+    game_doc: dict[str, Any] | None
+    try:
+        # the grid's build gets what is left; the search stops between its rounds, so
+        # it gets half of that (a round can take seconds on a large grid)
+        game = game_speed(
+            env,
+            cover.route,
+            intruder_speed=intruder_speed,
+            resolution=game_resolution,
+            time_limit_s=max(0.5 * left, 1e-3),
+            deadline=started + budget,
+            **(game_grid or {}),
+        )
+        game_doc = game.to_dict()
+        if game.status != "ok":
+            warnings.append(
+                {
+                    "code": "game_budget_exhausted",
+                    "message": f"the pursuit game stopped early ({game.status}): its speed "
+                    "is the smallest feasible one it found, still certified (null: none)",
+                }
+            )
+    except PlannerExhausted as exc:
+        if exc.code != "game_budget_exhausted":
+            raise
+        game_doc = None
+        warnings.append({"code": "game_budget_exhausted", "message": exc.message})
     doc = finite(
         coverage_plan_to_dict(
-            env,
-            cover,
-            game.to_dict(),
-            seed=seed,
-            intruder_speed=intruder_speed,
-            stages=[stage],
+            env, cover, game_doc, seed=seed, intruder_speed=intruder_speed, stages=[stage]
         )
     )
-    if game.status != "ok":
-        doc.setdefault("warnings", []).append(
-            {
-                "code": "game_budget_exhausted",
-                "message": f"the pursuit game stopped early ({game.status}): its speed is "
-                "the smallest feasible one it found, still certified",
-            }
-        )
+    if warnings:
+        doc.setdefault("warnings", []).extend(warnings)
     if refine:
         doc.setdefault("warnings", []).append(
             {"code": "holes_not_refined", "message": HOLES_NOT_REFINED}

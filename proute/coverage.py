@@ -8,34 +8,40 @@ must be seen from it. This module builds such a route; its speed is the pursuit 
 
 Algorithm (:func:`coverage_route`)
 ----------------------------------
-1. **Candidates** (seeded): the centroid of every triangle of a constrained Delaunay
+1. **Loops**: round every hole, its outline offset outwards by ``loop_offset`` of its
+   clearance (distance to the rest of the boundary), when that ring lies in P
+   (:func:`_hole_loop`). Why: an intruder circling a pillar can only be followed by a
+   guard that can circle too. Measured on a square room with a square pillar: on a route
+   that covers three sides of the pillar (a tree) the certified game finds no speed at
+   all (even a guard jumping anywhere along the route must pass samples that do not see
+   the intruder), on the closed loop it certifies 3.98 (estimate 1.93).
+2. **Candidates** (seeded): the centroid of every triangle of a constrained Delaunay
    triangulation of P (a triangle is convex and lies in P, so its centroid sees it whole:
-   together they are a complete cover, which makes step 2 always succeed), a point just
-   inside P at every reflex vertex (offset along the interior bisector: reflex vertices
-   are where art-gallery guards pay off), and ``random_candidates`` uniform points of P.
-2. **Greedy set cover by area**: repeatedly take the candidate whose exact visibility
-   polygon (triangular expansion, :meth:`HoledEnvironment.visibility_polygon`) adds the
-   most uncovered area, until what is left is at most ``area_tolerance`` times the area of
-   P. Gains only shrink as the cover grows (submodular), so a candidate's last gain is an
-   upper bound and only the top of a heap is re-evaluated (lazy greedy).
-3. **Connection**: a minimum spanning tree of the chosen guards under geodesic distance
-   in P, each tree edge realised by its geodesic path. The paths bend at reflex vertices;
-   a bend is moved ``bend_offset`` times diam(P) into P along the interior bisector when
-   both of its legs stay in P (a route along the boundary is valid but gives the game's
-   samples no clearance), else it stays on the vertex.
-4. **One tree**: paths may share bends, so the union of their pieces is a graph; the route
-   is its minimum spanning tree (by length), with leaves that are not guards cut.
+   together they are a complete cover, which makes step 3 always succeed), a point just
+   inside P at every reflex vertex (offset along the interior bisector) and
+   ``random_candidates`` uniform points of P.
+3. **Greedy set cover by area** of what the loops' vertices do not see: repeatedly take
+   the candidate whose exact visibility polygon (triangular expansion,
+   :meth:`HoledEnvironment.visibility_polygon`) adds the most uncovered area, until what
+   is left is at most ``area_tolerance`` times the area of P. Gains only shrink as the
+   cover grows (submodular), so a candidate's last gain is an upper bound and only the
+   top of a heap is re-evaluated (lazy greedy).
+4. **Joins** (:func:`_join`): loops and guards are the nodes; each is joined to its three
+   nearest (geodesic distance between nearest points) and along a minimum spanning tree,
+   by geodesic paths whose bends move ``bend_offset`` times diam(P) into P where both legs
+   stay in P.
 5. **Certificate**: the union of the visibility polygons of the final route's vertices is
-   recomputed and its uncovered area reported (:attr:`CoverageRoute.uncovered_area`); the
-   guards are route vertices, so it is at most the tolerance of step 2.
+   recomputed and its uncovered area reported (:attr:`CoverageRoute.uncovered_area`).
 
-Decision: the route is a tree, not a graph with cycles (issue 19 allows cycles "where a
-tree cannot keep the intruder in view"). The pursuit game's discretisation is built on a
-sample *tree* (:class:`proute.game.grid.GameGrid`: safe-set components follow the sample
-tree's parent pointers, the policy's walks are tree paths), and its certified speed is a
-valid speed for any route it is solved on; a tree round a pillar is certified with a
-finite speed wherever the game finds one (bench/holes.py measures how often). Cycles would
-need graph paths in the game's components and policy: left for an issue.
+Decision: the route is a graph with cycles (the loops), not a tree. The pursuit game
+handles it by two spanning trees of its sample graph (:func:`proute.game.grid.
+_spanning_trees`): every certified move is a path of one of them, hence a real path of
+the route. What it does not achieve (bench/holes.py): on the shared open-plan floors and
+AGPLIB polygons with holes the certified game still finds no finite speed; the analysis
+of openplan-33-2 (a fixed point at unbounded guard speed loses every cell) shows an
+intruder between two loops threatening both, where the guard would have to stand between
+them: the joins help (a spanning tree of the loops left that space without a route) but
+do not suffice.
 
 Every loop is bounded: ``max_guards`` guards, the candidate list, ``max_rounds`` rounds of
 fallback candidates, and a deadline (``time_limit_s``).
@@ -44,6 +50,7 @@ fallback candidates, and a deadline (``time_limit_s``).
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 import time
 from dataclasses import dataclass
@@ -263,7 +270,7 @@ def _greedy_cover(
                     f"{len(guards)} guards)",
                     code="coverage_exhausted",
                 )
-            bound, k = heapq.heappop(heap)
+            _, k = heapq.heappop(heap)
             gain = float(shapely.intersection(vis[k], uncovered).area)
             if gain <= 0.5 * target:
                 continue
@@ -365,7 +372,7 @@ class _Graph:
     def polyline(self, pts: FloatArray, closed: bool = False) -> list[int]:
         ids = [self.vertex(p) for p in pts]
         ring = [*ids, ids[0]] if closed else ids
-        for a, b in zip(ring[:-1], ring[1:], strict=True):
+        for a, b in itertools.pairwise(ring):
             if a != b:
                 self.edges.add((min(a, b), max(a, b)))
         return ids
@@ -388,7 +395,9 @@ def _neighbour_pairs(cost: FloatArray, nearest: int = 3) -> list[tuple[int, int]
     # csgraph drops explicit zeros: distinct nodes are never at distance 0 in P
     weights = np.where(np.eye(k, dtype=bool), 0.0, np.maximum(cost, 1e-300))
     mst = minimum_spanning_tree(weights).tocoo()
-    pairs |= {(min(a, b), max(a, b)) for a, b in zip(mst.row.tolist(), mst.col.tolist(), strict=True)}
+    pairs |= {
+        (min(a, b), max(a, b)) for a, b in zip(mst.row.tolist(), mst.col.tolist(), strict=True)
+    }
     return sorted(pairs)
 
 
@@ -480,7 +489,9 @@ def coverage_route(
     options = options or CoverageOptions()
     deadline = started + options.time_limit_s
     rng = np.random.default_rng(seed)
-    loops = [] if not options.loops else [_hole_loop(env, r, options) for r in range(1, len(env.rings))]
+    loops = (
+        [] if not options.loops else [_hole_loop(env, r, options) for r in range(1, len(env.rings))]
+    )
     rings = [loop for loop in loops if loop is not None]
     uncovered = env.shape
     if rings:
@@ -494,7 +505,9 @@ def coverage_route(
         guards = candidates[:1]
     verts, edges, guard_ids = _join(env, rings, guards, options.bend_offset * env.diam)
     route = Route(verts, edges)
-    if len(edges) and not bool(env.segments_in_polygon(verts[edges[:, 0]], verts[edges[:, 1]]).all()):
+    if len(edges) and not bool(
+        env.segments_in_polygon(verts[edges[:, 0]], verts[edges[:, 1]]).all()
+    ):
         raise PlannerExhausted("a route edge leaves P (geodesic path)", code="coverage_exhausted")
     left = uncovered_area(env, verts)
     return CoverageRoute(

@@ -36,8 +36,8 @@ if TYPE_CHECKING:  # proute.pipeline imports this module
     from proute.pipeline import Plan, Stage
 
 __all__ = [
-    "MAX_STAGE_ROUTE_VERTICES",
     "HOLES_V_PRIME_REASON",
+    "MAX_STAGE_ROUTE_VERTICES",
     "TREES_OMITTED",
     "VERSION",
     "PlanDocument",
@@ -156,7 +156,7 @@ HOLES_V_PRIME_REASON = (
 def coverage_plan_to_dict(
     env: Any,
     coverage: Any,
-    game: Mapping[str, Any],
+    game: Mapping[str, Any] | None,
     *,
     seed: int | None,
     intruder_speed: float,
@@ -169,7 +169,8 @@ def coverage_plan_to_dict(
     ``reflex_vertices``) and ``coverage`` (the route's visibility certificate,
     :meth:`proute.coverage.CoverageRoute.to_dict`). ``essential_cuts`` is empty and
     ``speeds`` says why v' is null (:data:`HOLES_V_PRIME_REASON`); ``speeds.game`` is the
-    route's pursuit game (:meth:`proute.game.GameResult.to_dict`).
+    route's pursuit game (:meth:`proute.game.GameResult.to_dict`; null when its grid
+    could not be built within the plan's budget, with a ``game_budget_exhausted`` warning).
     """
     start, stop = env.rings[0]
     return {
@@ -189,7 +190,7 @@ def coverage_plan_to_dict(
             "worst_reflex_vertices": None,
             "pairs_in_table": 0,
             "pairs_evaluated": 0,
-            "game": dict(game),
+            "game": None if game is None else dict(game),
         },
         "stages": [dict(s) for s in stages],
         "unserved_reflex_vertices": [],

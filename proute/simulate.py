@@ -142,16 +142,17 @@ class HoledNavigator(Navigator):
 
     def __init__(self, env: Any) -> None:
         self.env = env
+        self.holed = env
 
     def path(self, a: FloatArray, b: FloatArray) -> FloatArray:
         """The shortest path from a to b inside P (a first, b last)."""
         if float(np.hypot(*(b - a))) <= self.env.eps:
             return np.vstack([a, b])
-        return np.asarray(self.env.geodesic_path(a, b), dtype=float)
+        return np.asarray(self.holed.geodesic_path(a, b), dtype=np.float64)
 
     def distances_from(self, x: FloatArray, legs_table: FloatArray, samples: FloatArray) -> Any:
         """Geodesic distances from x to every sample."""
-        return np.asarray(self.env.geodesic_distances(x[None, :], samples), dtype=float)[0]
+        return np.asarray(self.holed.geodesic_distances(x[None, :], samples))[0]
 
     def reflex_to_samples(self, samples: FloatArray) -> FloatArray:
         """Not needed with holes (:meth:`distances_from` is direct): an empty table."""

@@ -275,7 +275,7 @@ def _cmd_import(args: argparse.Namespace) -> int:
         smallest = min(Polygon(h).area for h in holes)
         print(
             "proute import: a floor with holes is planned by visibility coverage and the "
-            "pursuit game (issue 19: no v', and tracking uses strategy \"game\"); the "
+            'pursuit game (issue 19: no v\', and tracking uses strategy "game"); the '
             f"smallest hole is {smallest:.4g} m^2: --fill-holes-below AREA drops those below "
             "AREA",
             file=sys.stderr,

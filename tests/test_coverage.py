@@ -53,23 +53,34 @@ def _assert_route_in_p(env: HoledEnvironment, route) -> None:
 
 
 @pytest.mark.parametrize("polygon", [SQUARE_PILLAR, ROOM_TWO_PILLARS], ids=["pillar", "room"])
-def test_coverage_route_is_a_tree_in_p_that_sees_all_of_p(polygon) -> None:
+def test_coverage_route_is_a_connected_graph_in_p_that_sees_all_of_p(polygon) -> None:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     env = HoledEnvironment(polygon)
     cover = coverage_route(env, seed=1)
     route = cover.route
     _assert_route_in_p(env, route)
-    assert len(route.edges) == max(route.n_vertices - 1, 0)  # a tree (connected below)
-    if len(route.edges):
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-
-        n = route.n_vertices
-        graph = coo_matrix((np.ones(len(route.edges)), route.edges.T), shape=(n, n))
-        assert connected_components(graph, directed=False)[0] == 1
+    n = route.n_vertices
+    graph = coo_matrix((np.ones(len(route.edges)), route.edges.T), shape=(n, n))
+    assert connected_components(graph, directed=False)[0] == 1
+    # a loop round every hole here (each fits), hence at least one cycle per hole
+    assert cover.loops == env.n_holes
+    assert len(route.edges) - n + 1 >= env.n_holes
     assert cover.uncovered_area <= 1e-6 * cover.area
     _assert_route_covers(env, route)
-    # a pillar in the middle of a square cannot be watched from one point
-    assert len(cover.guards) >= 2
+
+
+def test_loop_round_a_pillar_encloses_it() -> None:
+    """The route has a cycle round the pillar (shapely's polygonize of its edges)."""
+    import shapely
+
+    env = HoledEnvironment(SQUARE_PILLAR)
+    route = coverage_route(env, seed=1).route
+    lines = [shapely.LineString(route.vertices[e]) for e in route.edges]
+    faces = shapely.get_parts(shapely.polygonize(lines))
+    pillar = shapely.Polygon(SQUARE_PILLAR["coordinates"][1])
+    assert any(face.contains(pillar) for face in faces)
 
 
 def test_coverage_route_is_deterministic_per_seed() -> None:
@@ -96,7 +107,6 @@ def test_coverage_of_generated_polygons_with_holes() -> None:
             for _attempt in range(50):
                 cx, cy = rng.uniform((1.5, 1.5), (w - 1.5, h - 1.5))
                 sx, sy = rng.uniform(0.3, 1.0, size=2)
-                box = [[cx - sx, cy - sy], [cx + sx, cy - sy], [cx + sx, cy + sy], [cx - sx, cy + sy]]
                 if all(
                     abs(cx - ox) > sx + osx + 0.2 or abs(cy - oy) > sy + osy + 0.2
                     for ox, oy, osx, osy in holes

@@ -104,8 +104,9 @@ from numpy.typing import NDArray
 from scipy import sparse
 from scipy.sparse.csgraph import connected_components, shortest_path
 
-from proute.errors import InvalidOption
+from proute.errors import InvalidOption, PlannerExhausted
 from proute.geometry import Environment
+from proute.geometry.holes import HoledEnvironment
 from proute.geometry.predicates import cross2, point_segment_distance
 from proute.route import Route, TreeIndex
 
@@ -124,6 +125,8 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+#: The game's environments: a simple polygon, or P with holes (issue 19).
+GameEnvironment = Environment | HoledEnvironment
 BoolArray = NDArray[np.bool_]
 
 #: Segments per quarter circle of the reach buffer; the radius is divided by
@@ -171,7 +174,7 @@ class PointSites:
     index: IntArray
 
 
-def classify_points(env: Environment, points: FloatArray) -> PointSites:
+def classify_points(env: GameEnvironment, points: FloatArray) -> PointSites:
     """Boundary sites of points (within ``eps`` of a vertex, else of an edge).
 
     Parameters
@@ -214,7 +217,7 @@ class _Cones:
     reflex: BoolArray  # (n,)
 
     @classmethod
-    def of(cls, env: Environment) -> _Cones:
+    def of(cls, env: GameEnvironment) -> _Cones:
         out_dir = env.ends - env.starts
         out_dir = out_dir / np.hypot(out_dir[:, 0], out_dir[:, 1])[:, None]
         # the edge into vertex k is edge prev_vertex[k] (k - 1 on one ring; ring-aware
@@ -255,7 +258,7 @@ def _endpoint_ok(
 
 
 def sees_many(
-    env: Environment,
+    env: GameEnvironment,
     origin: FloatArray,
     origin_site: PointSites,
     targets: FloatArray,
@@ -396,7 +399,7 @@ class GameGrid:
         Time to build.
     """
 
-    env: Environment
+    env: GameEnvironment
     route: Route
     resolution: float
     intruder_speed: float
@@ -536,7 +539,9 @@ class GameGrid:
         return int(np.argmin(np.hypot(d[:, 0], d[:, 1])))
 
 
-def _grid_cells(env: Environment, h: float) -> tuple[NDArray[np.object_], FloatArray, FloatArray]:
+def _grid_cells(
+    env: GameEnvironment, h: float
+) -> tuple[NDArray[np.object_], FloatArray, FloatArray]:
     """Cells (clipped squares, split into parts), their squares' centres and sides."""
     x0, y0, x1, y1 = env.bounds
     nx = max(1, math.ceil((x1 - x0) / h - 1e-9))
@@ -549,7 +554,7 @@ def _grid_cells(env: Environment, h: float) -> tuple[NDArray[np.object_], FloatA
 
 
 def _clip_squares(
-    env: Environment,
+    env: GameEnvironment,
     centres: FloatArray,
     sides: FloatArray,
     within: NDArray[np.object_] | None,
@@ -576,7 +581,11 @@ def _cell_centres(cells: NDArray[np.object_], nominal: FloatArray) -> FloatArray
 
 
 def _split(
-    env: Environment, cells: NDArray[np.object_], nominal: FloatArray, sides: FloatArray, h: float
+    env: GameEnvironment,
+    cells: NDArray[np.object_],
+    nominal: FloatArray,
+    sides: FloatArray,
+    h: float,
 ) -> tuple[NDArray[np.object_], FloatArray, FloatArray]:
     """Each cell's four quarter squares clipped to the cell."""
     quarter = np.array([[-1, -1], [1, -1], [-1, 1], [1, 1]], dtype=float) * 0.25
@@ -604,7 +613,7 @@ def _cell_vertices(cells: NDArray[np.object_], tol: float) -> tuple[FloatArray, 
 
 
 def _reach_conservative(
-    env: Environment, cells: NDArray[np.object_], radius: float | FloatArray
+    env: GameEnvironment, cells: NDArray[np.object_], radius: float | FloatArray
 ) -> sparse.csr_array:
     """N_C: cells meeting the component of (c + disc(radius)) ∩ P holding c (per cell)."""
     grown = (
@@ -630,7 +639,7 @@ def _reach_conservative(
 
 
 def _level_reach(
-    env: Environment,
+    env: GameEnvironment,
     cells: NDArray[np.object_],
     reach: FloatArray,
     levels: FloatArray,
@@ -681,7 +690,7 @@ def _to_refine(
     return (bad | near) & (sides > finest * (1 + 1e-9))
 
 
-def _near_reflex(env: Environment, nominal: FloatArray, sides: FloatArray) -> BoolArray:
+def _near_reflex(env: GameEnvironment, nominal: FloatArray, sides: FloatArray) -> BoolArray:
     """Squares within one side of a reflex vertex (to be graded toward it)."""
     idx = np.asarray(env.reflex_vertices, dtype=np.int64)
     if idx.size == 0:
@@ -764,9 +773,7 @@ def _spanning_trees(samples: FloatArray, sample_edges: IntArray) -> tuple[IntArr
     graph = sparse.csr_array(
         (np.maximum(w, 1e-300), (sample_edges[:, 0], sample_edges[:, 1])), shape=(g, g)
     )
-    _, pred = shortest_path(
-        graph, method="D", directed=False, indices=0, return_predecessors=True
-    )
+    _, pred = shortest_path(graph, method="D", directed=False, indices=0, return_predecessors=True)
     row = np.asarray(pred).ravel()
     key = {(min(a, b), max(a, b)): k for k, (a, b) in enumerate(sample_edges.tolist())}
     in_first = np.zeros(len(sample_edges), dtype=bool)
@@ -798,7 +805,7 @@ def _spanning_trees(samples: FloatArray, sample_edges: IntArray) -> tuple[IntArr
     return (first, np.nonzero(second)[0])
 
 
-def _visibility(env: Environment, samples: FloatArray, targets: FloatArray) -> BoolArray:
+def _visibility(env: GameEnvironment, samples: FloatArray, targets: FloatArray) -> BoolArray:
     """(G, T) line of sight from every sample to every target."""
     cones = _Cones.of(env)
     s_sites = classify_points(env, samples)
@@ -811,7 +818,7 @@ def _visibility(env: Environment, samples: FloatArray, targets: FloatArray) -> B
 
 
 def _cell_visibility(
-    env: Environment,
+    env: GameEnvironment,
     samples: FloatArray,
     cells: NDArray[np.object_],
     centres: FloatArray,
@@ -836,7 +843,7 @@ def _cell_visibility(
     return vis[:, : len(centres)], whole
 
 
-def _hole_points(env: Environment) -> FloatArray:
+def _hole_points(env: GameEnvironment) -> FloatArray:
     """One point inside each hole of P ((0, 2) for a simple polygon)."""
     interiors = list(env.shape.interiors)
     if not interiors:
@@ -872,7 +879,7 @@ def _hole_free(
     directions from q to S fit in an open half-plane, i.e. their largest angular gap
     exceeds pi (a gap of exactly pi, q on the hull's boundary, counts as inside).
     """
-    g_count, c_count = mask.shape
+    g_count = mask.shape[0]
     out = mask.copy()
     nbrs: list[list[int]] = [[g] for g in range(g_count)]
     for a, b in sample_edges.tolist():
@@ -892,9 +899,12 @@ def _hole_free(
             near = np.nonzero((lo <= q).all(axis=1) & (hi >= q).all(axis=1))[0]
             if near.size == 0:
                 continue
-            pts = np.concatenate(
-                [np.broadcast_to(own, (near.size, *own.shape)), squares[cols[near]]], axis=1
-            ) - q  # (m, k + 4, 2)
+            pts = (
+                np.concatenate(
+                    [np.broadcast_to(own, (near.size, *own.shape)), squares[cols[near]]], axis=1
+                )
+                - q
+            )  # (m, k + 4, 2)
             on = (np.abs(pts) <= tol).all(axis=2).any(axis=1)
             ang = np.sort(np.arctan2(pts[..., 1], pts[..., 0]), axis=1)
             gaps = np.diff(np.concatenate([ang, ang[:, :1] + 2 * math.pi], axis=1), axis=1)
@@ -904,7 +914,7 @@ def _hole_free(
 
 
 def build_grid(
-    env: Environment,
+    env: GameEnvironment,
     route: Route,
     *,
     resolution: float | None = None,
@@ -916,6 +926,7 @@ def build_grid(
     grade_reflex: int | None = None,
     substeps: int = 1,
     refine: int | None = None,
+    deadline: float | None = None,
 ) -> GameGrid:
     """Discretise P and the route for the game (module docstring; issue 8).
 
@@ -953,6 +964,10 @@ def build_grid(
         neighbourhood no sample sees whole are split, with that neighbourhood's cells,
         down to ``h / 2**max_split``. Implies graded reach (``m`` times a cell's side).
         None: :data:`DEFAULT_REFINE`.
+    deadline
+        A :func:`time.perf_counter` value after which the build stops between its
+        passes with ``PlannerExhausted`` (``game_budget_exhausted``); None: no bound (a
+        plan of P with holes passes its budget, issue 19).
 
     Returns
     -------
@@ -1004,7 +1019,17 @@ def build_grid(
     tree_edges = _spanning_trees(samples, sample_edges)
     cells, nominal, sides = _grid_cells(env, h)
     done: list[tuple[NDArray[np.object_], FloatArray, FloatArray, BoolArray, BoolArray]] = []
+
+    def check() -> None:
+        if deadline is not None and time.perf_counter() > deadline:
+            raise PlannerExhausted(
+                f"the pursuit game's grid was not built within its budget "
+                f"({time.perf_counter() - start:.1f} s so far)",
+                code="game_budget_exhausted",
+            )
+
     for depth in range(max_split + 1):
+        check()
         centres = _cell_centres(cells, nominal)
         sees_centre, sees_cell = _cell_visibility(
             env, samples, cells, centres, h, (nominal, sides, sample_edges)
@@ -1032,6 +1057,7 @@ def build_grid(
     )
     rounds = 0
     for _ in range(refine):
+        check()
         split = _to_refine(sub_mats, sees_cell, sides, h / 2**max_split)
         if not split.any():
             break

@@ -95,10 +95,9 @@ from numpy.typing import NDArray
 from scipy import sparse
 
 from proute.errors import InvalidOption
-from proute.geometry import Environment
 from proute.route import Route
 
-from .grid import GameGrid, build_grid
+from .grid import GameEnvironment, GameGrid, build_grid
 
 __all__ = [
     "GameResult",
@@ -560,7 +559,7 @@ def _speed(speeds: NDArray[np.float64], k: int) -> float:
 
 
 def game_speed(
-    env: Environment,
+    env: GameEnvironment,
     route: Route,
     *,
     intruder_speed: float = 1.0,
@@ -713,7 +712,7 @@ def _bracket_lo(speeds: NDArray[np.float64], k: int) -> float:
 
 
 def game_convergence(
-    env: Environment,
+    env: GameEnvironment,
     route: Route,
     *,
     resolution: float | None = None,

@@ -97,7 +97,7 @@ async def _track(body: TrackRequest, cache: ContextCache, signer: StateSigner) -
     if entry.document.get("holes"):
         # issue 19: Algorithms 3 and 4 are the paper's, for simple polygons only
         raise InvalidOption(
-            f'plan {body.plan_id} is of a polygon with holes: the paper\'s tracking '
+            f"plan {body.plan_id} is of a polygon with holes: the paper's tracking "
             '(Algorithms 3 and 4) is defined for simple polygons only; use strategy "game" '
             "(the pursuit game's policy, whose speed the plan certifies)",
             code="holes_need_game_strategy",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import httpx
 import pytest
 import shapely
@@ -57,27 +59,26 @@ def test_paper_tracking_is_refused_on_holes(client: httpx.Client, pillar_plan: d
 
 
 def test_game_tracking_with_holes_keeps_sight(client: httpx.Client, pillar_plan: dict) -> None:
-    v = pillar_plan["speeds"]["game"]["v_conservative"]
+    game = pillar_plan["speeds"]["game"]
+    v = game["v_conservative"]
     if v is None:
         pytest.fail("the pillar room should have a finite certified game speed")
+    grid = game["grid"]
+    # dt divides the game's shortest step (tau = m h / v_I times the smallest level)
+    shortest = grid["intruder_reach"] * grid["resolution"] * min(grid["reach_levels"])
+    dt = shortest / math.ceil(shortest / 0.05)
     pid = pillar_plan["plan_id"]
     grown = shapely.Polygon(PILLAR["coordinates"][0], PILLAR["coordinates"][1:]).buffer(1e-9)
-    # the intruder walks round the pillar, slower than v_I = 1 (0.05 per 0.1 s)
+    # the intruder walks round the pillar at 0.8 v_I (v_I = 1)
     ring = shapely.LinearRing([[3, 3], [7, 3], [7, 7], [3, 7]])
-    path = [list(ring.interpolate(0.05 * k).coords[0]) for k in range(200)]
-    r = client.post(
-        "/track",
-        json={"strategy": "game", "plan_id": pid, "intruder": path[0], "guard_speed": 1.1 * v,
-              "dt": 0.1},
-    )
+    path = [list(ring.interpolate(0.8 * dt * k).coords[0]) for k in range(300)]
+    body = {"strategy": "game", "plan_id": pid, "guard_speed": 1.1 * v, "dt": dt}
+    r = client.post("/track", json={**body, "intruder": path[0]})
     assert r.status_code == 200, r.text
     step = r.json()
+    assert step["guaranteed"] is True
     for point in path[1:]:
-        r = client.post(
-            "/track",
-            json={"strategy": "game", "plan_id": pid, "intruder": point,
-                  "guard_speed": 1.1 * v, "dt": 0.1, "state": step["state"]},
-        )
+        r = client.post("/track", json={**body, "intruder": point, "state": step["state"]})
         assert r.status_code == 200, r.text
         step = r.json()
         assert step["visible"] is True
