@@ -62,8 +62,8 @@ Defaults (issue 19)
     ``speeds.game.grid``, and :func:`grid_options` turns it back into these arguments
     (so a stored plan's grid can be rebuilt as it was solved). Polygons with holes take
     the same defaults: a hole's vertices are reflex vertices of P, so grading refines
-    around holes too; the whole-cell visibility argument below needs P simply connected
-    and must be strengthened for holes before the bound holds there.
+    around holes too, and the whole-cell visibility argument below is strengthened for
+    holes (Visibility).
 Intruder moves
     ``N_C(c)``: every cell meeting the component of ``(c + disc(R_I)) ∩ P`` that holds c.
     That set contains every point reachable from c along a path of length <= R_I inside P
@@ -75,11 +75,14 @@ Intruder moves
 Visibility
     ``sees_centre[g, c]``: sample g sees c's centre (the square's centre when it lies in the
     cell, else a point on the cell's surface). ``sees_cell[g, c]``: g sees every vertex of c.
-    For a cell Q in P (a simple polygon, as P has no holes), seeing every vertex of Q means
+    For a cell Q in P (a simple polygon; holes below), seeing every vertex of Q means
     seeing all of Q: every triangle abc of a triangulation of Q uses vertices of Q, the
     closed triangles gab, gbc, gca have their boundaries in P, hence lie in P as P is simply
     connected, so g sees every point of abc. The same argument shows that two samples of
     one straight route edge that both see all of Q make every point between them see Q.
+    With holes (issue 19) a triangle whose sides lie in P may enclose a hole, so seeing
+    Q whole also asks that no hole lie in the hull of the sample, its neighbours on the
+    sample tree and Q's square (:func:`_hole_free`).
     ``sees_reach[g, c]``: g sees every cell of ``N_C(c)``.
 
 Line of sight is the closed, ``eps``-tolerant predicate of SPEC.md section 0, evaluated
@@ -99,10 +102,11 @@ import numpy as np
 import shapely
 from numpy.typing import NDArray
 from scipy import sparse
-from scipy.sparse.csgraph import shortest_path
+from scipy.sparse.csgraph import connected_components, shortest_path
 
-from proute.errors import InvalidOption
+from proute.errors import InvalidOption, PlannerExhausted
 from proute.geometry import Environment
+from proute.geometry.holes import HoledEnvironment
 from proute.geometry.predicates import cross2, point_segment_distance
 from proute.route import Route, TreeIndex
 
@@ -121,6 +125,8 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+#: The game's environments: a simple polygon, or P with holes (issue 19).
+GameEnvironment = Environment | HoledEnvironment
 BoolArray = NDArray[np.bool_]
 
 #: Segments per quarter circle of the reach buffer; the radius is divided by
@@ -168,7 +174,7 @@ class PointSites:
     index: IntArray
 
 
-def classify_points(env: Environment, points: FloatArray) -> PointSites:
+def classify_points(env: GameEnvironment, points: FloatArray) -> PointSites:
     """Boundary sites of points (within ``eps`` of a vertex, else of an edge).
 
     Parameters
@@ -211,10 +217,12 @@ class _Cones:
     reflex: BoolArray  # (n,)
 
     @classmethod
-    def of(cls, env: Environment) -> _Cones:
+    def of(cls, env: GameEnvironment) -> _Cones:
         out_dir = env.ends - env.starts
         out_dir = out_dir / np.hypot(out_dir[:, 0], out_dir[:, 1])[:, None]
-        in_dir = -np.roll(out_dir, 1, axis=0)
+        # the edge into vertex k is edge prev_vertex[k] (k - 1 on one ring; ring-aware
+        # with holes, issue 19)
+        in_dir = -out_dir[env.prev_vertex]
         return cls(out_dir, in_dir, cross2(out_dir, in_dir) < -1e-12)
 
     def contains(self, k: IntArray, d: FloatArray, tol: FloatArray) -> BoolArray:
@@ -250,7 +258,7 @@ def _endpoint_ok(
 
 
 def sees_many(
-    env: Environment,
+    env: GameEnvironment,
     origin: FloatArray,
     origin_site: PointSites,
     targets: FloatArray,
@@ -391,7 +399,7 @@ class GameGrid:
         Time to build.
     """
 
-    env: Environment
+    env: GameEnvironment
     route: Route
     resolution: float
     intruder_speed: float
@@ -425,6 +433,7 @@ class GameGrid:
     refine: int
     refine_rounds: int
     seconds: float
+    tree_edges: tuple[IntArray, ...] = ()
 
     @property
     def step_durations(self) -> FloatArray:
@@ -471,9 +480,36 @@ class GameGrid:
 
     @cached_property
     def sample_tree(self) -> TreeIndex:
-        """Path queries on the sample tree."""
-        d = self.samples[self.sample_edges[:, 1]] - self.samples[self.sample_edges[:, 0]]
-        return TreeIndex(self.n_samples, self.sample_edges, np.hypot(d[:, 0], d[:, 1]))
+        """Path queries on the sample tree (the first spanning tree of a route with cycles)."""
+        return self.trees[0][0]
+
+    @property
+    def n_trees(self) -> int:
+        """Spanning trees the conservative game moves along (1 for a tree route)."""
+        return max(1, len(self.tree_edges))
+
+    @cached_property
+    def trees(self) -> tuple[tuple[TreeIndex, FloatArray], ...]:
+        """Per spanning tree of the sample graph: its path index and (G, G) distances.
+
+        A tree route has one, the sample tree itself, with :attr:`distances`. A route with
+        cycles (issue 19, round a pillar) has two spanning trees cut at far-apart edges of
+        every cycle (:func:`_spanning_trees`): the conservative game's moves are tree
+        paths, each sound in its own tree, and a short move on a cycle avoids one of the
+        two cuts.
+        """
+        if not self.tree_edges:
+            edges = self.sample_edges
+            d = self.samples[edges[:, 1]] - self.samples[edges[:, 0]]
+            index = TreeIndex(self.n_samples, edges, np.hypot(d[:, 0], d[:, 1]))
+            return ((index, self.distances),)
+        out = []
+        for keep in self.tree_edges:
+            edges = self.sample_edges[keep]
+            d = self.samples[edges[:, 1]] - self.samples[edges[:, 0]]
+            index = TreeIndex(self.n_samples, edges, np.hypot(d[:, 0], d[:, 1]))
+            out.append((index, _tree_distances(self.samples, edges)))
+        return tuple(out)
 
     @cached_property
     def _cell_tree(self) -> shapely.STRtree:
@@ -503,7 +539,9 @@ class GameGrid:
         return int(np.argmin(np.hypot(d[:, 0], d[:, 1])))
 
 
-def _grid_cells(env: Environment, h: float) -> tuple[NDArray[np.object_], FloatArray, FloatArray]:
+def _grid_cells(
+    env: GameEnvironment, h: float
+) -> tuple[NDArray[np.object_], FloatArray, FloatArray]:
     """Cells (clipped squares, split into parts), their squares' centres and sides."""
     x0, y0, x1, y1 = env.bounds
     nx = max(1, math.ceil((x1 - x0) / h - 1e-9))
@@ -516,7 +554,7 @@ def _grid_cells(env: Environment, h: float) -> tuple[NDArray[np.object_], FloatA
 
 
 def _clip_squares(
-    env: Environment,
+    env: GameEnvironment,
     centres: FloatArray,
     sides: FloatArray,
     within: NDArray[np.object_] | None,
@@ -543,7 +581,11 @@ def _cell_centres(cells: NDArray[np.object_], nominal: FloatArray) -> FloatArray
 
 
 def _split(
-    env: Environment, cells: NDArray[np.object_], nominal: FloatArray, sides: FloatArray, h: float
+    env: GameEnvironment,
+    cells: NDArray[np.object_],
+    nominal: FloatArray,
+    sides: FloatArray,
+    h: float,
 ) -> tuple[NDArray[np.object_], FloatArray, FloatArray]:
     """Each cell's four quarter squares clipped to the cell."""
     quarter = np.array([[-1, -1], [1, -1], [-1, 1], [1, 1]], dtype=float) * 0.25
@@ -571,7 +613,7 @@ def _cell_vertices(cells: NDArray[np.object_], tol: float) -> tuple[FloatArray, 
 
 
 def _reach_conservative(
-    env: Environment, cells: NDArray[np.object_], radius: float | FloatArray
+    env: GameEnvironment, cells: NDArray[np.object_], radius: float | FloatArray
 ) -> sparse.csr_array:
     """N_C: cells meeting the component of (c + disc(radius)) ∩ P holding c (per cell)."""
     grown = (
@@ -597,7 +639,7 @@ def _reach_conservative(
 
 
 def _level_reach(
-    env: Environment,
+    env: GameEnvironment,
     cells: NDArray[np.object_],
     reach: FloatArray,
     levels: FloatArray,
@@ -648,7 +690,7 @@ def _to_refine(
     return (bad | near) & (sides > finest * (1 + 1e-9))
 
 
-def _near_reflex(env: Environment, nominal: FloatArray, sides: FloatArray) -> BoolArray:
+def _near_reflex(env: GameEnvironment, nominal: FloatArray, sides: FloatArray) -> BoolArray:
     """Squares within one side of a reflex vertex (to be graded toward it)."""
     idx = np.asarray(env.reflex_vertices, dtype=np.int64)
     if idx.size == 0:
@@ -704,7 +746,66 @@ def _tree_distances(samples: FloatArray, sample_edges: IntArray) -> FloatArray:
     return shortest_path(graph, method="D", directed=False)
 
 
-def _visibility(env: Environment, samples: FloatArray, targets: FloatArray) -> BoolArray:
+def _spanning_trees(samples: FloatArray, sample_edges: IntArray) -> tuple[IntArray, ...]:
+    """Two spanning trees of a sample graph with cycles, as indices into ``sample_edges``.
+
+    Empty when the graph is a forest (the route is a tree: the sample tree is the only
+    one, and nothing changes). Else the first is the shortest-path tree from sample 0;
+    each edge it leaves out closes one fundamental cycle, and the second tree puts that
+    edge back and cuts the cycle's edge half the cycle's length away instead. A path
+    shorter than half of a cycle cannot hold both cuts of that cycle, so every such move
+    lies in one of the two trees. When the second set of cuts does not give a spanning
+    tree (cycles sharing edges), only the first tree is returned: fewer moves, still
+    sound.
+    """
+    g = len(samples)
+    if len(sample_edges) == 0:
+        return ()
+    w = np.hypot(*(samples[sample_edges[:, 1]] - samples[sample_edges[:, 0]]).T)
+    n_comp, _ = connected_components(
+        sparse.csr_array(
+            (np.ones(len(sample_edges)), (sample_edges[:, 0], sample_edges[:, 1])), shape=(g, g)
+        ),
+        directed=False,
+    )
+    if len(sample_edges) == g - n_comp:
+        return ()  # a forest
+    graph = sparse.csr_array(
+        (np.maximum(w, 1e-300), (sample_edges[:, 0], sample_edges[:, 1])), shape=(g, g)
+    )
+    _, pred = shortest_path(graph, method="D", directed=False, indices=0, return_predecessors=True)
+    row = np.asarray(pred).ravel()
+    key = {(min(a, b), max(a, b)): k for k, (a, b) in enumerate(sample_edges.tolist())}
+    in_first = np.zeros(len(sample_edges), dtype=bool)
+    for v in range(g):
+        u = int(row[v])
+        if u >= 0:
+            in_first[key[(min(u, v), max(u, v))]] = True
+    if in_first.sum() != g - 1:
+        return ()  # several components: the game's other parts assume one sample tree
+    first = np.nonzero(in_first)[0]
+    index = TreeIndex(g, sample_edges[first], w[first])
+    second = in_first.copy()
+    for e in np.nonzero(~in_first)[0]:
+        a, b = (int(x) for x in sample_edges[e])
+        path = index.path(a, b)  # the cycle: a .. b along the tree, then back by e
+        cum = np.r_[0.0, np.cumsum(np.hypot(*np.diff(samples[path], axis=0).T))]
+        half = 0.5 * (cum[-1] + w[e])
+        j = int(np.clip(np.searchsorted(cum, half - 0.5 * w[e]), 1, len(path) - 1))
+        u, v = path[j - 1], path[j]
+        second[e] = True
+        second[key[(min(u, v), max(u, v))]] = False
+    tree = sample_edges[second]
+    n2, _ = connected_components(
+        sparse.csr_array((np.ones(len(tree)), (tree[:, 0], tree[:, 1])), shape=(g, g)),
+        directed=False,
+    )
+    if second.sum() != g - 1 or n2 != 1:
+        return (first,)
+    return (first, np.nonzero(second)[0])
+
+
+def _visibility(env: GameEnvironment, samples: FloatArray, targets: FloatArray) -> BoolArray:
     """(G, T) line of sight from every sample to every target."""
     cones = _Cones.of(env)
     s_sites = classify_points(env, samples)
@@ -717,18 +818,103 @@ def _visibility(env: Environment, samples: FloatArray, targets: FloatArray) -> B
 
 
 def _cell_visibility(
-    env: Environment, samples: FloatArray, cells: NDArray[np.object_], centres: FloatArray, h: float
+    env: GameEnvironment,
+    samples: FloatArray,
+    cells: NDArray[np.object_],
+    centres: FloatArray,
+    h: float,
+    squares: tuple[FloatArray, FloatArray, IntArray] | None = None,
 ) -> tuple[BoolArray, BoolArray]:
-    """(G, C) tables: sample sees the cell's centre; sample sees every vertex of the cell."""
+    """(G, C) tables: sample sees the cell's centre; sample sees the cell whole.
+
+    Seeing whole is seeing every vertex of the cell (module docstring, Visibility) and,
+    when P has holes, no hole enclosed by the sample, its sample-tree neighbours and the
+    cell's square (:func:`_hole_free`); ``squares`` is then (nominal centres, sides,
+    sample edges).
+    """
     corners, incidence = _cell_vertices(cells, max(env.eps, 1e-12 * h))
     vis = _visibility(env, samples, np.vstack([centres, corners]))
     counts = np.asarray(incidence.sum(axis=1)).ravel()
     seen = (incidence @ vis[:, len(centres) :].T.astype(np.float32)).T
-    return vis[:, : len(centres)], seen >= counts[None, :] - 0.5
+    whole = seen >= counts[None, :] - 0.5
+    holes = _hole_points(env)
+    if len(holes) and squares is not None:
+        whole &= _hole_free(samples, squares[2], squares[0], squares[1], whole, holes, env.eps)
+    return vis[:, : len(centres)], whole
+
+
+def _hole_points(env: GameEnvironment) -> FloatArray:
+    """One point inside each hole of P ((0, 2) for a simple polygon)."""
+    interiors = list(env.shape.interiors)
+    if not interiors:
+        return np.zeros((0, 2))
+    return np.asarray(
+        [shapely.get_coordinates(shapely.Polygon(r).point_on_surface())[0] for r in interiors],
+        dtype=float,
+    )
+
+
+def _hole_free(
+    samples: FloatArray,
+    sample_edges: IntArray,
+    nominal: FloatArray,
+    sides: FloatArray,
+    mask: BoolArray,
+    holes: FloatArray,
+    tol: float,
+) -> BoolArray:
+    """(G, C): no hole point in the closed hull of g, g's sample neighbours and c's square.
+
+    Why (issue 19): the triangle argument of the module docstring needs the closed
+    triangles gab (g a sample, ab in the cell) to lie in P once their sides do. With
+    holes, a triangle whose sides lie in P can still enclose a hole; the hole's interior
+    then misses the sides, so the whole hole, and the point of it we test, lies inside
+    the triangle, hence inside the hull of g and the cell's square. The same holds for
+    the triangle s1 s2 p of two adjacent samples of a route edge and a point p of the
+    cell (the argument that every point between two samples sees what both see whole),
+    which is why g's neighbours on the sample tree are in the hull. A hull that contains
+    a hole point without enclosing the hole only makes the test conservative.
+
+    The test is the angular one: q lies outside the hull of a finite set S iff the
+    directions from q to S fit in an open half-plane, i.e. their largest angular gap
+    exceeds pi (a gap of exactly pi, q on the hull's boundary, counts as inside).
+    """
+    g_count = mask.shape[0]
+    out = mask.copy()
+    nbrs: list[list[int]] = [[g] for g in range(g_count)]
+    for a, b in sample_edges.tolist():
+        nbrs[a].append(b)
+        nbrs[b].append(a)
+    offsets = 0.5 * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=float)
+    squares = nominal[:, None, :] + sides[:, None, None] * offsets[None, :, :]  # (C, 4, 2)
+    lo_sq, hi_sq = squares.min(axis=1), squares.max(axis=1)
+    for g in range(g_count):
+        cols = np.nonzero(mask[g])[0]
+        if cols.size == 0:
+            continue
+        own = samples[nbrs[g]]  # (k, 2)
+        lo = np.minimum(lo_sq[cols], own.min(axis=0)) - tol
+        hi = np.maximum(hi_sq[cols], own.max(axis=0)) + tol
+        for q in holes:
+            near = np.nonzero((lo <= q).all(axis=1) & (hi >= q).all(axis=1))[0]
+            if near.size == 0:
+                continue
+            pts = (
+                np.concatenate(
+                    [np.broadcast_to(own, (near.size, *own.shape)), squares[cols[near]]], axis=1
+                )
+                - q
+            )  # (m, k + 4, 2)
+            on = (np.abs(pts) <= tol).all(axis=2).any(axis=1)
+            ang = np.sort(np.arctan2(pts[..., 1], pts[..., 0]), axis=1)
+            gaps = np.diff(np.concatenate([ang, ang[:, :1] + 2 * math.pi], axis=1), axis=1)
+            inside = on | (gaps.max(axis=1) <= math.pi + 1e-9)
+            out[g, cols[near[inside]]] = False
+    return out
 
 
 def build_grid(
-    env: Environment,
+    env: GameEnvironment,
     route: Route,
     *,
     resolution: float | None = None,
@@ -740,6 +926,7 @@ def build_grid(
     grade_reflex: int | None = None,
     substeps: int = 1,
     refine: int | None = None,
+    deadline: float | None = None,
 ) -> GameGrid:
     """Discretise P and the route for the game (module docstring; issue 8).
 
@@ -777,6 +964,10 @@ def build_grid(
         neighbourhood no sample sees whole are split, with that neighbourhood's cells,
         down to ``h / 2**max_split``. Implies graded reach (``m`` times a cell's side).
         None: :data:`DEFAULT_REFINE`.
+    deadline
+        A :func:`time.perf_counter` value after which the build stops between its
+        passes with ``PlannerExhausted`` (``game_budget_exhausted``); None: no bound (a
+        plan of P with holes passes its budget, issue 19).
 
     Returns
     -------
@@ -824,12 +1015,25 @@ def build_grid(
             f"substeps must be an integer in [1, 64], got {substeps!r}", field="substeps"
         )
     samples, sample_edges, owner = _samples(route, delta)
-    distances = _tree_distances(samples, sample_edges)
+    distances = _tree_distances(samples, sample_edges)  # graph distances with cycles
+    tree_edges = _spanning_trees(samples, sample_edges)
     cells, nominal, sides = _grid_cells(env, h)
     done: list[tuple[NDArray[np.object_], FloatArray, FloatArray, BoolArray, BoolArray]] = []
+
+    def check() -> None:
+        if deadline is not None and time.perf_counter() > deadline:
+            raise PlannerExhausted(
+                f"the pursuit game's grid was not built within its budget "
+                f"({time.perf_counter() - start:.1f} s so far)",
+                code="game_budget_exhausted",
+            )
+
     for depth in range(max_split + 1):
+        check()
         centres = _cell_centres(cells, nominal)
-        sees_centre, sees_cell = _cell_visibility(env, samples, cells, centres, h)
+        sees_centre, sees_cell = _cell_visibility(
+            env, samples, cells, centres, h, (nominal, sides, sample_edges)
+        )
         seen = sees_cell.any(axis=0) | (depth == max_split)
         if depth < min(grade_reflex, max_split):
             seen &= ~_near_reflex(env, nominal, sides)
@@ -853,6 +1057,7 @@ def build_grid(
     )
     rounds = 0
     for _ in range(refine):
+        check()
         split = _to_refine(sub_mats, sees_cell, sides, h / 2**max_split)
         if not split.any():
             break
@@ -861,7 +1066,9 @@ def build_grid(
             env, cells[split], nominal[split], sides[split], h
         )
         new_centres = _cell_centres(new_cells, new_nominal)
-        new_sc, new_cell = _cell_visibility(env, samples, new_cells, new_centres, h)
+        new_sc, new_cell = _cell_visibility(
+            env, samples, new_cells, new_centres, h, (new_nominal, new_sides, sample_edges)
+        )
         cells = np.concatenate([cells[~split], new_cells])
         nominal = np.vstack([nominal[~split], new_nominal])
         sides = np.concatenate([sides[~split], new_sides])
@@ -912,6 +1119,7 @@ def build_grid(
         refine=int(refine),
         refine_rounds=rounds,
         seconds=time.perf_counter() - start,
+        tree_edges=tree_edges,
     )
 
 
