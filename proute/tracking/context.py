@@ -33,6 +33,7 @@ from proute.document import read_plan
 from proute.errors import InvalidOption, InvalidState
 from proute.geometry import Environment, Pocket
 from proute.route import Route, edge_index
+from proute.tracking import stored
 from proute.tracking.distances import (
     _Layout,
     batched_distances,
@@ -40,7 +41,7 @@ from proute.tracking.distances import (
     layout_distances,
     reference_distances,
 )
-from proute.tracking.pairs import PairPath, _pair_paths, _tree_distances
+from proute.tracking.pairs import PairPath, _tree_distances
 
 if TYPE_CHECKING:
     from proute.pipeline import Plan
@@ -132,7 +133,10 @@ class TrackingContext:
     def __post_init__(self) -> None:
         self._edge_ends = tuple((int(a), int(b)) for a, b in self.route.edges.tolist())
         self._edge_lengths = tuple(float(x) for x in self.route.edge_lengths.tolist())
-        self._cums = tuple(tuple(float(c) for c in pair.cum.tolist()) for pair in self.pairs)
+        # one tolist of all the cums (tolist gives Python floats), sliced per pair
+        bounds = np.cumsum([0] + [len(pair.cum) for pair in self.pairs]).tolist()
+        flat = np.concatenate([np.zeros(0), *(pair.cum for pair in self.pairs)]).tolist()
+        self._cums = tuple(tuple(flat[lo:hi]) for lo, hi in itertools.pairwise(bounds))
         self._pockets_memo = {}
         self._urgent_memo = {}
         self._layouts = {}
@@ -142,13 +146,9 @@ class TrackingContext:
         for rep in reps:
             vids.setdefault(rep.reflex_vertex, len(vids))
         self._n_vid = len(vids)
-        self._end_vid = np.array(
-            [
-                [vids[reps[pair.i].reflex_vertex], vids[reps[pair.j].reflex_vertex]]
-                for pair in self.pairs
-            ],
-            dtype=np.int64,
-        ).reshape(-1, 2)
+        rep_vid = np.array([vids[rep.reflex_vertex] for rep in reps], dtype=np.int64)
+        ends = np.array([(pair.i, pair.j) for pair in self.pairs], dtype=np.int64)
+        self._end_vid = rep_vid[ends.reshape(-1, 2)].reshape(-1, 2)
         incident: list[list[int]] = [[] for _ in range(self.route.n_vertices)]
         for e, (a, b) in enumerate(self._edge_ends):
             incident[a].append(e)
@@ -197,32 +197,61 @@ class TrackingContext:
         return cls.build(plan.env, plan.route, plan.v_prime, plan.intruder_speed)
 
     @classmethod
+    def from_stored(cls, doc: Mapping[str, Any], blob: bytes) -> TrackingContext:
+        """The context of a plan document from the bytes :meth:`to_bytes` gave (issue 15).
+
+        The same context as :meth:`from_document` (the same arrays, hence the same
+        answers), without computing the pair paths, regions, cores and reach vectors
+        again: only what is derived from them and the document.
+
+        Raises
+        ------
+        InvalidState
+            A malformed document, or bytes that are not this plan's stored context
+            (another plan's fingerprint, another format, corrupted).
+        """
+        plan = read_plan(doc)
+        env, route = plan.env, plan.route
+        _check_speeds(plan.v_prime, plan.intruder_speed)
+        fingerprint = plan_fingerprint(env, route, plan.v_prime, plan.intruder_speed)
+        data = stored.decode(blob, route, fingerprint, len(env.geodesic.reflex))
+        return cls._assemble(env, route, plan.v_prime, plan.intruder_speed, data)
+
+    def to_bytes(self) -> bytes:
+        """What :meth:`from_stored` needs besides the document, as compact bytes.
+
+        :func:`proute.tracking.stored.encode` of the pair paths, pockets and reach
+        vectors, tagged with :attr:`fingerprint`.
+        """
+        return stored.encode(
+            stored.Precomputed(self.pairs, self.pockets, self._reach), self.fingerprint
+        )
+
+    @classmethod
     def build(
         cls, env: Environment, route: Route, v_prime: float, intruder_speed: float
     ) -> TrackingContext:
         """Precompute pair paths, regions and distance vectors (SPEC.md sections 4-7)."""
-        if not (math.isfinite(intruder_speed) and intruder_speed > 0):
-            raise InvalidOption(f"intruder_speed must be positive, got {intruder_speed}")
-        if math.isnan(v_prime) or v_prime < 0:
-            raise InvalidOption(f"v_prime must be >= 0 or inf, got {v_prime}")
-        n_vertices, n_edges = route.n_vertices, len(route.edges)
-        pairs, pockets = _pair_paths(env, route)
+        _check_speeds(v_prime, intruder_speed)
+        return cls._assemble(env, route, v_prime, intruder_speed, stored.precompute(env, route))
+
+    @classmethod
+    def _assemble(
+        cls,
+        env: Environment,
+        route: Route,
+        v_prime: float,
+        intruder_speed: float,
+        data: stored.Precomputed,
+    ) -> TrackingContext:
+        """The context from its precomputed part (:meth:`build`, :meth:`from_stored`).
+
+        Which pair paths pass through every edge and vertex (in increasing pair order),
+        each path's vertex positions, the tree distances and the prepared pocket shapes.
+        """
+        pairs, pockets = data.pairs, data.pockets
         edge_of = edge_index(route.edges)
-        edge_lists: list[list[int]] = [[] for _ in range(n_edges)]
-        vertex_lists: list[list[int]] = [[] for _ in range(n_vertices)]
-        path_index: list[dict[int, int]] = []
-        for q, pair in enumerate(pairs):
-            path_index.append({v: k for k, v in enumerate(pair.vertices)})
-            for v in pair.vertices:
-                vertex_lists[v].append(q)
-            for a, b in itertools.pairwise(pair.vertices):
-                edge_lists[edge_of[(min(a, b), max(a, b))]].append(q)
-        geodesic = env.geodesic
-        r = len(geodesic.reflex)
-        reach = np.full((len(pockets), r), np.inf)
-        for m, pocket in enumerate(pockets):
-            if r:
-                reach[m] = geodesic.chord_distances(pocket.chord).reach
+        edge_pairs, vertex_pairs = _pairs_through(route, pairs, edge_of)
         shapes = np.array(
             [shapely.Polygon(p.ring).buffer(env.eps, join_style="mitre") for p in pockets]
             + [shapely.Point()],
@@ -234,14 +263,14 @@ class TrackingContext:
             route=route,
             v_prime=float(v_prime),
             intruder_speed=float(intruder_speed),
-            pairs=tuple(pairs),
-            pockets=tuple(pockets),
+            pairs=pairs,
+            pockets=pockets,
             fingerprint=plan_fingerprint(env, route, v_prime, intruder_speed),
-            edge_pairs=tuple(tuple(x) for x in edge_lists),
-            vertex_pairs=tuple(tuple(x) for x in vertex_lists),
-            path_index=tuple(path_index),
+            edge_pairs=edge_pairs,
+            vertex_pairs=vertex_pairs,
+            path_index=tuple({v: k for k, v in enumerate(p.vertices)} for p in pairs),
             tree_distance=_tree_distances(route),
-            _reach=reach,
+            _reach=data.reach,
             _pocket_shapes=shapes,
             _edge_of=edge_of,
         )
@@ -487,3 +516,52 @@ def plan_fingerprint(env: Environment, route: Route, v_prime: float, intruder_sp
     }
     text = json.dumps(payload, separators=(",", ":"), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _check_speeds(v_prime: float, intruder_speed: float) -> None:
+    """v_I > 0 finite and v' >= 0 or inf (:meth:`TrackingContext.build`)."""
+    if not (math.isfinite(intruder_speed) and intruder_speed > 0):
+        raise InvalidOption(f"intruder_speed must be positive, got {intruder_speed}")
+    if math.isnan(v_prime) or v_prime < 0:
+        raise InvalidOption(f"v_prime must be >= 0 or inf, got {v_prime}")
+
+
+def _pairs_through(
+    route: Route, pairs: Sequence[PairPath], edge_of: Mapping[tuple[int, int], int]
+) -> tuple[tuple[tuple[int, ...], ...], tuple[tuple[int, ...], ...]]:
+    """Per route edge and per route vertex, the pair paths through it, in pair order.
+
+    Grouped with a stable sort of all the paths' (edge, pair) and (vertex, pair) entries
+    at once (issue 15: a Python loop over every vertex of every path cost ~1 s of the
+    build at 400 vertices).
+    """
+    n_vertices, n_edges = route.n_vertices, len(route.edges)
+    sizes = np.array([len(p.vertices) for p in pairs], dtype=np.int64)
+    flat = np.fromiter(
+        itertools.chain.from_iterable(p.vertices for p in pairs),
+        dtype=np.int64,
+        count=int(sizes.sum()),
+    )
+    owner = np.repeat(np.arange(len(pairs), dtype=np.int64), sizes)
+    # consecutive entries of one path are its edges
+    same = owner[1:] == owner[:-1]
+    a, b = flat[:-1][same], flat[1:][same]
+    keys = np.minimum(a, b) * n_vertices + np.maximum(a, b)
+    known = np.array(
+        sorted((lo * n_vertices + hi, e) for (lo, hi), e in edge_of.items()), dtype=np.int64
+    ).reshape(-1, 2)
+    edges = known[np.searchsorted(known[:, 0], keys), 1] if keys.size else keys
+    return (
+        _group(edges, owner[1:][same], n_edges),
+        _group(flat, owner, n_vertices),
+    )
+
+
+def _group(keys: IntArray, values: IntArray, n: int) -> tuple[tuple[int, ...], ...]:
+    """``values`` grouped by ``keys`` in [0, n), each group in the order given."""
+    # 16-bit keys sort by radix (numpy's stable sort), several times faster than int64's
+    small = keys.astype(np.uint16) if n <= 2**16 else keys
+    order = np.argsort(small, kind="stable")
+    bounds = np.concatenate(([0], np.cumsum(np.bincount(keys, minlength=n)))).tolist()
+    ordered = values[order].tolist()
+    return tuple(tuple(ordered[lo:hi]) for lo, hi in itertools.pairwise(bounds))

@@ -87,6 +87,10 @@ def _pair_paths(env: Environment, route: Route) -> tuple[list[PairPath], list[Po
     # vertex (a prefix union per root), so a pair costs two lookups, not one union
     # per edge of its path (the per-(vertex, edge) shadows are cached either way)
     prefix = [_prefix_unions(route, cache, rep) for rep in reps]
+    # decision 7's core of every representative toward every tree vertex, one walk of
+    # the tree per representative (issue 15: walking each pair's path again cost
+    # pairs x path length, ~r^3 on a comb)
+    core_of = [_core_walk(env, route, rep.reflex_vertex, rep.vertex, stars, cores) for rep in reps]
     for i in range(len(reps)):
         for j in range(i + 1, len(reps)):
             if reps[i].reflex_vertex == reps[j].reflex_vertex:
@@ -102,14 +106,20 @@ def _pair_paths(env: Environment, route: Route) -> tuple[list[PairPath], list[Po
                 tuple(_pocket_id(p, pocket_ids, pockets) for p in region)
                 for region in (region_i, region_j)
             )
-            steps = np.diff(route.vertices[np.asarray(path)], axis=0)
-            cum = np.concatenate(([0.0], np.cumsum(np.hypot(steps[:, 0], steps[:, 1]))))
+            cum = _path_cum(route, path)
+            length = cum[-1]
             cores_ij = (
-                _core_length(env, route, reps[i].reflex_vertex, path, cum, stars, cores),
-                _core_length(env, route, reps[j].reflex_vertex, path[::-1], cum, stars, cores),
+                float(min(core_of[i][reps[j].vertex], length)),
+                float(min(core_of[j][reps[i].vertex], length)),
             )
             pairs.append(PairPath(i, j, tuple(path), cum, (ids[0], ids[1]), cores_ij))
     return pairs, pockets
+
+
+def _path_cum(route: Route, path: Sequence[int]) -> FloatArray:
+    """Tree distance from ``path[0]`` of every vertex of a tree path (PairPath.cum)."""
+    steps = np.diff(route.vertices[np.asarray(path)], axis=0)
+    return np.concatenate(([0.0], np.cumsum(np.hypot(steps[:, 0], steps[:, 1]))))
 
 
 def _prefix_unions(route: Route, cache: EdgeShadows, rep: Representative) -> dict[int, ShadowUnion]:
@@ -138,6 +148,72 @@ def _pockets_of_union(union: ShadowUnion) -> list[Pocket]:
     return list(union.pockets)
 
 
+def _core_walk(
+    env: Environment,
+    route: Route,
+    reflex: int,
+    root: int,
+    stars: dict[int, Any],
+    memo: dict[tuple[int, int, int], float | None],
+) -> list[float]:
+    """Per tree vertex u: :func:`_core_length` of the tree path from ``root`` to u.
+
+    One walk of the tree from ``root``, carrying what :func:`_core_length` carries along
+    a path (the covered length and whether the path is still inside R(v_reflex)), so
+    the same floats in the same order of additions, and the same ``memo`` entries: an
+    edge is tested only while the path to it is still covered, as there. The minimum
+    with L_ij is the caller's.
+    """
+    verts = route.vertices
+    covered = [0.0] * route.n_vertices
+    inside = [False] * route.n_vertices
+    inside[root] = True
+    seen = {root}
+    stack = [root]
+    adjacency = route.index.adjacency
+    while stack:
+        a = stack.pop()
+        for b, _ in adjacency[a]:
+            if b in seen:
+                continue
+            seen.add(b)
+            stack.append(b)
+            covered[b] = covered[a]
+            if not inside[a]:
+                continue
+            hi = _covered_fraction(env, verts, reflex, a, b, stars, memo)
+            if hi is None:
+                continue
+            covered[b] += hi * float(np.hypot(*(verts[b] - verts[a])))
+            inside[b] = hi >= 1.0 - 1e-9
+    return covered
+
+
+def _covered_fraction(
+    env: Environment,
+    verts: FloatArray,
+    reflex: int,
+    a: int,
+    b: int,
+    stars: dict[int, Any],
+    memo: dict[tuple[int, int, int], float | None],
+) -> float | None:
+    """The fraction of edge a -> b from a inside R(v_reflex) grown by eps (None: not a).
+
+    Memoised in ``memo`` per (reflex vertex, directed edge) (:func:`_core_length`).
+    """
+    key = (reflex, a, b)
+    if key in memo:
+        return memo[key]
+    shape = stars.get(reflex)
+    if shape is None:
+        shape = stars[reflex] = env.star_region_shape(reflex).buffer(env.eps)
+    pieces = _visible_pieces(shape, verts[a], verts[b], 0.0, 1.0)
+    start = [top for lo, top in pieces if lo <= 1e-9]
+    hi = memo[key] = max(start) if start else None
+    return hi
+
+
 def _core_length(
     env: Environment,
     route: Route,
@@ -155,21 +231,14 @@ def _core_length(
     boundary, e.g. on a cut). 0 when path[0] itself is not in R(v) (numerical noise).
     ``memo`` keeps per (reflex vertex, directed edge) the fraction of the edge from its
     first end that lies in R(v) (None: not even its first end), shared by all pairs.
+
+    The per-pair form: :func:`_pair_paths` uses :func:`_core_walk` (one walk per
+    representative, the same floats), and the tests compare the two.
     """
-    shape = stars.get(reflex)
-    if shape is None:
-        shape = stars[reflex] = env.star_region_shape(reflex).buffer(env.eps)
     verts = route.vertices
     covered = 0.0
     for k in range(len(path) - 1):
-        key = (reflex, path[k], path[k + 1])
-        if key in memo:
-            hi = memo[key]
-        else:
-            pa, pb = verts[path[k]], verts[path[k + 1]]
-            pieces = _visible_pieces(shape, pa, pb, 0.0, 1.0)
-            start = [top for lo, top in pieces if lo <= 1e-9]
-            hi = memo[key] = max(start) if start else None
+        hi = _covered_fraction(env, verts, reflex, path[k], path[k + 1], stars, memo)
         if hi is None:
             break
         covered += hi * float(np.hypot(*(verts[path[k + 1]] - verts[path[k]])))
