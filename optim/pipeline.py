@@ -117,11 +117,11 @@ def _outer_ring(polygon: Any) -> Any:
     return polygon
 
 
-def _guard_start(doc: dict[str, Any], start: list[float]) -> None:
+def _guard_start(doc: dict[str, Any], start: list[float]) -> Any:
     """Fill ``guard_start`` (or ``guard_start_reason``) of ``doc`` by Algorithm 3.
 
     The context is rebuilt from the document, as /track rebuilds it, so the start is the
-    one a first /track call of the stored plan computes.
+    one a first /track call of the stored plan computes. Returns that context.
     """
     # tracking's kernels load on first use: only plans with an intruder_start pay for them
     from proute.tracking import TrackingContext, start_tracking
@@ -134,8 +134,9 @@ def _guard_start(doc: dict[str, Any], start: list[float]) -> None:
             raise
         doc["guard_start"] = None
         doc["guard_start_reason"] = exc.message
-        return
+        return ctx
     doc["guard_start"] = step.to_dict()["guard"]
+    return ctx
 
 
 def plan_document(
@@ -156,6 +157,7 @@ def plan_document(
     game_grid: Mapping[str, Any] | None = None,
     include: Sequence[str] = (),
     progress: Callable[[dict[str, Any]], None] | None = None,
+    on_context: Callable[[Any], None] | None = None,
 ) -> dict[str, Any]:
     """Plan end to end and return the plan document (docs/api.md, without ``plan_id``).
 
@@ -187,6 +189,10 @@ def plan_document(
     progress
         Receives the reports of a :class:`ProgressReport` as the plan advances; an
         exception it raises stops the plan (a cancelled job).
+    on_context
+        Receives the :class:`proute.tracking.TrackingContext` that the guard start was
+        computed with (only with ``intruder_start``), so that a caller storing the
+        context does not build it twice (issue 15).
 
     Returns
     -------
@@ -250,6 +256,8 @@ def plan_document(
     doc = finite(result.to_dict())
     if intruder_start is not None:
         report.on_step("guard_start", max(report.progress, 0.95))
-        _guard_start(doc, list(intruder_start))
+        ctx = _guard_start(doc, list(intruder_start))
+        if on_context is not None:
+            on_context(ctx)
     # issue 17: summary and warnings added, stage trees only on request
     return finish_document(doc, ring=_outer_ring(polygon), include=include)

@@ -116,6 +116,7 @@ def create_app(settings: Settings | None = None) -> ProuteApp:
             heartbeat_s=resolved.job_heartbeat_s,
             poll_s=resolved.job_poll_s,
             max_age_s=resolved.plan_max_age_s,
+            context_limit_s=resolved.track_context_s,
         )
         app.state.runner = runner
         try:

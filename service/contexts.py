@@ -2,7 +2,10 @@
 
 /track must never wait behind planning: the context is built in a thread (not in the
 event loop, not in the planning pool) from the stored document, and concurrent misses on
-the same plan share one build.
+the same plan share one build. A plan stored with its tracking context (issue 15: the
+planning worker computes it, :func:`service.planning.run_plan_job`) is loaded from those
+bytes instead (:meth:`proute.tracking.TrackingContext.from_stored`), without computing
+the pair paths, regions and reach vectors again.
 
 The cache is bounded by entries (``PROUTE_TRACK_CACHE_SIZE``) and by bytes
 (``PROUTE_TRACK_CACHE_BYTES``, issue 17): one 400-vertex comb's context held hundreds of
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import logging
 from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any
@@ -24,6 +28,8 @@ from starlette.concurrency import run_in_threadpool
 
 from service.errors import PlanNotFound
 from service.store import PlanStore
+
+logger = logging.getLogger("proute.track")
 
 __all__ = ["CachedPlan", "ContextCache", "approx_bytes", "build_game_grid"]
 
@@ -157,10 +163,29 @@ class ContextCache:
                 raise PlanNotFound(f"no plan with id {plan_id!r}", plan_id=plan_id)
             entry = CachedPlan(json.loads(raw))
         if with_context and entry.context is None:
-            from proute.tracking import TrackingContext
-
-            entry = CachedPlan(entry.document, TrackingContext.from_document(entry.document))
+            entry = CachedPlan(entry.document, self._context(plan_id, entry.document))
         return entry
+
+    def _context(self, plan_id: str, document: dict[str, Any]) -> Any:
+        """The plan's tracking context: from the bytes stored with it, else built (issue 15).
+
+        Stored bytes that do not fit the document (another format, corrupted) are
+        logged and the context is built, as for a plan stored without them.
+        """
+        from proute.errors import InvalidState
+        from proute.tracking import TrackingContext
+
+        blob = self.store.get_context(plan_id)
+        if blob is not None:
+            try:
+                return TrackingContext.from_stored(document, blob)
+            except InvalidState as exc:
+                logger.warning(
+                    "plan %s: stored tracking context not used (%s); building it",
+                    plan_id,
+                    exc.message,
+                )
+        return TrackingContext.from_document(document)
 
     async def get(self, plan_id: str, *, with_context: bool) -> CachedPlan:
         """The cached plan, reading (and building the tracking context) on a miss.

@@ -118,13 +118,22 @@ class LocalRun:
         The worker's hard time limit (:func:`service.planning.run_plan_job`).
     workdir
         Directory of the progress and cancel files (removed by :meth:`cleanup`).
+    context_limit_s
+        The worker's time for the plan's tracking context after the plan (issue 15), on
+        top of ``hard_limit_s`` (:func:`service.planning.run_plan_job`).
     """
 
     def __init__(
-        self, pool: PlanningPool, request: dict[str, Any], hard_limit_s: float, workdir: str
+        self,
+        pool: PlanningPool,
+        request: dict[str, Any],
+        hard_limit_s: float,
+        workdir: str,
+        context_limit_s: float = 0.0,
     ) -> None:
         token = secrets.token_hex(8)
         self.pool, self.request, self.hard_limit_s = pool, request, hard_limit_s
+        self.context_limit_s = context_limit_s
         self.progress_path = os.path.join(workdir, f"{token}.json")
         self.cancel_path = os.path.join(workdir, f"{token}.cancel")
         self.task: asyncio.Future[dict[str, Any]] | None = None
@@ -134,7 +143,12 @@ class LocalRun:
         files = (self.progress_path, self.cancel_path)
         self.task = asyncio.ensure_future(
             self.pool.run(
-                run_plan_job, self.request, self.hard_limit_s, files, hard_limit_s=self.hard_limit_s
+                run_plan_job,
+                self.request,
+                self.hard_limit_s,
+                files,
+                self.context_limit_s,
+                hard_limit_s=self.hard_limit_s + self.context_limit_s,
             )
         )
         return self.task
@@ -215,6 +229,8 @@ class JobRunner:
         it; one queued here starts at once).
     max_age_s
         Delete plans created and jobs finished longer ago than this (None: keep them).
+    context_limit_s
+        A job's time for its plan's tracking context (:class:`LocalRun`).
     """
 
     def __init__(
@@ -228,8 +244,10 @@ class JobRunner:
         heartbeat_s: float = 0.25,
         poll_s: float = 0.25,
         max_age_s: float | None = None,
+        context_limit_s: float = 0.0,
     ) -> None:
         self.store, self.pool, self.workdir = store, pool, workdir
+        self.context_limit_s = context_limit_s
         self.slots, self.lease_s, self.heartbeat_s, self.poll_s = (
             slots,
             lease_s,
@@ -314,7 +332,7 @@ class JobRunner:
         return await run_in_threadpool(fn, *args, **kwargs)
 
     async def _execute(self, job: ClaimedJob) -> None:
-        run = LocalRun(self.pool, job.request, job.hard_limit_s, self.workdir)
+        run = LocalRun(self.pool, job.request, job.hard_limit_s, self.workdir, self.context_limit_s)
         task = run.start()
         task.add_done_callback(_drain)
         report: dict[str, Any] = {}
@@ -375,7 +393,11 @@ class JobRunner:
         else:
             plan_id = new_plan_id()
             await self._finish(
-                job, "done", report, plan=(plan_id, with_plan_id(plan_id, result["encoded"]))
+                job,
+                "done",
+                report,
+                plan=(plan_id, with_plan_id(plan_id, result["encoded"])),
+                context=result.get("context"),
             )
 
     async def _finish(
@@ -386,6 +408,7 @@ class JobRunner:
         *,
         plan: tuple[str, bytes] | None = None,
         error: dict[str, Any] | None = None,
+        context: bytes | None = None,
     ) -> None:
         """Commit the job's end, retrying while the store is down (bounded by time)."""
         deadline = time.monotonic() + 300.0
@@ -400,6 +423,7 @@ class JobRunner:
                     stages_done=report.get("stages_done", []),
                     plan=plan,
                     error=error,
+                    context=context,
                 )
                 break
             except StoreUnavailable:

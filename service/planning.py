@@ -87,6 +87,7 @@ def plan_document(
     request: Mapping[str, Any] | PlanRequest,
     *,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    on_context: Callable[[Any], None] | None = None,
 ) -> dict[str, Any]:
     """Run one plan request end to end (:func:`optim.pipeline.plan_document`).
 
@@ -97,6 +98,9 @@ def plan_document(
     progress
         Receives the reports of a :class:`optim.pipeline.ProgressReport` as the plan
         advances; an exception it raises stops the plan (a cancelled job).
+    on_context
+        Receives the tracking context the guard start was computed with, when the
+        request has an ``intruder_start`` (:func:`optim.pipeline.plan_document`).
 
     Returns
     -------
@@ -115,7 +119,7 @@ def plan_document(
     from optim.pipeline import plan_document as run_pipeline
 
     req = request if isinstance(request, PlanRequest) else PlanRequest.model_validate(request)
-    return run_pipeline(**pipeline_options(req), progress=progress)
+    return run_pipeline(**pipeline_options(req), progress=progress, on_context=on_context)
 
 
 class _HardTimeout(BaseException):
@@ -156,18 +160,48 @@ class _ProgressFile:
 
     def __init__(self, path: str, cancel_path: str) -> None:
         self.path, self.cancel_path = path, cancel_path
+        self.last: dict[str, Any] = {}
 
     def __call__(self, report: dict[str, Any]) -> None:
         if os.path.exists(self.cancel_path):
             raise _Cancelled
+        self.last = report
         tmp = f"{self.path}.{os.getpid()}.tmp"
         with open(tmp, "w") as fh:
             json.dump({"pid": os.getpid(), "time": time.time(), **finite(report)}, fh)
         os.replace(tmp, self.path)
 
 
+def _context_bytes(
+    doc: dict[str, Any], built: list[Any], limit_s: float, use_alarm: bool
+) -> bytes | None:
+    """The plan's tracking context as stored bytes (issue 15), or None past ``limit_s``.
+
+    Reuses the context of the guard start when there is one (``built``), else builds
+    it from the document, as a server process would on the plan's first /track. The
+    hard limit is re-armed to ``limit_s`` for this step: a plan that used its whole
+    budget still gets its context, and one whose context takes longer is stored
+    without it (its first /track then builds it).
+    """
+    from proute.tracking import TrackingContext
+
+    try:
+        if use_alarm:
+            signal.setitimer(signal.ITIMER_REAL, limit_s)
+        ctx = built[0] if built else TrackingContext.from_document(doc)
+        return ctx.to_bytes()
+    except _HardTimeout:
+        return None
+    finally:
+        if use_alarm:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+
+
 def run_plan_job(
-    request: dict[str, Any], hard_limit_s: float, files: tuple[str, str] | None = None
+    request: dict[str, Any],
+    hard_limit_s: float,
+    files: tuple[str, str] | None = None,
+    context_limit_s: float = 0.0,
 ) -> dict[str, Any]:
     """Worker entry point: never raises for client input, returns a picklable result.
 
@@ -182,13 +216,17 @@ def run_plan_job(
         ``(progress_path, cancel_path)`` of a job with progress and cancellation: reports
         are written to the first; the job stops (``{"cancelled": True}``) when the second
         exists, checked at every report and on :data:`CANCEL_SIGNAL`.
+    context_limit_s
+        Seconds the worker may spend after the plan on its tracking context (issue 15),
+        on top of ``hard_limit_s``; 0: none (``"context"`` is None).
 
     Returns
     -------
     dict
-        ``{"encoded": bytes}`` (:func:`encode_document` of the plan document, without
-        ``plan_id``; :func:`with_plan_id` adds it) or ``{"error": {...}, "error_class":
-        name}``; an unexpected
+        ``{"encoded": bytes, "context": bytes | None}`` (:func:`encode_document` of the
+        plan document, without ``plan_id``; :func:`with_plan_id` adds it; the tracking
+        context's :meth:`~proute.tracking.TrackingContext.to_bytes`, None when not
+        built in time) or ``{"error": {...}, "error_class": name}``; an unexpected
         exception (a bug) adds ``"traceback"`` for the server log (never sent to clients).
     """
     global _current_cancel
@@ -207,7 +245,15 @@ def run_plan_job(
         # encoded here, in the worker: unpickling a large dict and encoding it as JSON in
         # the server process would hold the GIL and stall the event loop (/track) for
         # milliseconds per plan; a bytes object crosses the pipe as one copy
-        return {"encoded": encode_document(plan_document(request, progress=sink))}
+        built: list[Any] = []
+        doc = plan_document(request, progress=sink, on_context=built.append)
+        encoded = encode_document(doc)
+        context = None
+        if context_limit_s > 0:
+            if sink is not None:  # the last report's progress, in the new step
+                sink({**sink.last, "stage": "tracking_context"})
+            context = _context_bytes(doc, built, context_limit_s, use_alarm)
+        return {"encoded": encoded, "context": context}
     except _Cancelled:
         return {"cancelled": True}
     except _HardTimeout:

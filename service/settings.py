@@ -40,6 +40,12 @@ class Settings(BaseSettings):
         ``refine.time_limit_s`` when refining); a request asking for more is refused.
     plan_grace_s
         Slack added to a plan's own time limits before the worker interrupts it.
+    track_context_s
+        Seconds a planning worker may spend, after the plan, building the plan's tracking
+        context, which is stored with it so that no server process builds it on its
+        first /track (issue 15: 221-244 s per process at 400 vertices before). A context
+        that takes longer is not stored (the first /track of each process builds it).
+        0 turns the stored contexts off.
     retry_after_s
         The ``Retry-After`` value of a 503.
     worker_nice
@@ -106,6 +112,7 @@ class Settings(BaseSettings):
     max_body_bytes: int = Field(default=1_048_576, ge=1024, le=1_073_741_824)
     max_plan_seconds: float = Field(default=300.0, gt=0, le=86_400)
     plan_grace_s: float = Field(default=5.0, ge=0, le=3600)
+    track_context_s: float = Field(default=120.0, ge=0, le=3600)
     retry_after_s: int = Field(default=5, ge=1, le=3600)
     worker_nice: int = Field(default=19, ge=0, le=19)
     track_cache_size: int = Field(default=128, ge=1, le=100_000)

@@ -1,7 +1,9 @@
 """Durable store of plans and plan jobs, shared by every replica that opens the same URL.
 
 Documents are stored as the exact JSON bytes sent with the 201, so GET /plans/{id}
-returns them byte-identical. Two backends run the same SQL (:class:`SQLStore`):
+returns them byte-identical; next to each, in the same row but never served, the plan's
+tracking context (:meth:`proute.tracking.TrackingContext.to_bytes`, issue 15; NULL for
+plans stored before schema version 3). Two backends run the same SQL (:class:`SQLStore`):
 
 - :class:`SQLiteStore` (the embedded default, ``sqlite:///proute.db``): WAL mode with
   ``synchronous=FULL``, so a committed plan or job survives ``kill -9`` and a power loss;
@@ -81,6 +83,9 @@ MIGRATIONS: tuple[tuple[int, tuple[str, ...]], ...] = (
             "CREATE INDEX plans_created ON plans (created_at)",
         ),
     ),
+    # issue 15: the plan's tracking context (TrackingContext.to_bytes), NULL for plans
+    # stored before (their first /track builds it, as every /track did before)
+    (3, ("ALTER TABLE plans ADD COLUMN context {blob}",)),
 )
 
 _JOB_COLUMNS = (
@@ -131,8 +136,17 @@ class PlanStore(abc.ABC):
         """The stored document, or None when there is no such plan."""
 
     @abc.abstractmethod
-    def put(self, plan_id: str, document: bytes) -> None:
-        """Store a new document durably; returns only once it is committed."""
+    def put(self, plan_id: str, document: bytes, context: bytes | None = None) -> None:
+        """Store a new document durably; returns only once it is committed.
+
+        ``context`` is the plan's tracking context
+        (:meth:`proute.tracking.TrackingContext.to_bytes`), kept next to the document and
+        never served with it (issue 15).
+        """
+
+    @abc.abstractmethod
+    def get_context(self, plan_id: str) -> bytes | None:
+        """The tracking context stored with a plan; None without one (or without the plan)."""
 
     @abc.abstractmethod
     def list_plans(self, *, limit: int = 100, after: str | None = None) -> list[tuple[str, float]]:
@@ -200,11 +214,13 @@ class PlanStore(abc.ABC):
         stages_done: Sequence[dict[str, Any]] = (),
         plan: tuple[str, bytes] | None = None,
         error: dict[str, Any] | None = None,
+        context: bytes | None = None,
     ) -> bool:
         """Make a running job final, with its plan (atomically) or its error.
 
         ``error`` is ``{"status", "body"}`` of the HTTP error a synchronous POST /plan
-        would have answered. False when the lease is lost (another replica owns the job).
+        would have answered; ``context`` the plan's tracking context (:meth:`put`). False
+        when the lease is lost (another replica owns the job).
         """
 
     @abc.abstractmethod
@@ -268,14 +284,30 @@ class SQLStore(PlanStore):
             row = execute("SELECT document FROM plans WHERE plan_id = ?", (plan_id,)).fetchone()
         return None if row is None else bytes(row[0])
 
-    def put(self, plan_id: str, document: bytes) -> None:
+    def put(self, plan_id: str, document: bytes, context: bytes | None = None) -> None:
         with self._transaction(True) as execute:
-            self._insert_plan(execute, plan_id, document)
+            self._insert_plan(execute, plan_id, document, context)
 
-    def _insert_plan(self, execute: Callable[..., Any], plan_id: str, document: bytes) -> None:
+    def get_context(self, plan_id: str) -> bytes | None:
+        with self._transaction(False) as execute:
+            row = execute("SELECT context FROM plans WHERE plan_id = ?", (plan_id,)).fetchone()
+        return None if row is None or row[0] is None else bytes(row[0])
+
+    def _insert_plan(
+        self,
+        execute: Callable[..., Any],
+        plan_id: str,
+        document: bytes,
+        context: bytes | None = None,
+    ) -> None:
         execute(
-            "INSERT INTO plans (plan_id, created_at, document) VALUES (?, ?, ?)",
-            (plan_id, time.time(), self._binary(document)),
+            "INSERT INTO plans (plan_id, created_at, document, context) VALUES (?, ?, ?, ?)",
+            (
+                plan_id,
+                time.time(),
+                self._binary(document),
+                None if context is None else self._binary(context),
+            ),
         )
 
     def list_plans(self, *, limit: int = 100, after: str | None = None) -> list[tuple[str, float]]:
@@ -433,6 +465,7 @@ class SQLStore(PlanStore):
         stages_done: Sequence[dict[str, Any]] = (),
         plan: tuple[str, bytes] | None = None,
         error: dict[str, Any] | None = None,
+        context: bytes | None = None,
     ) -> bool:
         if status not in FINAL_STATUSES:
             raise ValueError(f"not a final status: {status!r}")
@@ -458,7 +491,7 @@ class SQLStore(PlanStore):
                 return False
             if plan is not None:
                 # same transaction: the plan exists if and only if its job is done
-                self._insert_plan(execute, *plan)
+                self._insert_plan(execute, *plan, context)
         return True
 
     def release_job(self, job: ClaimedJob, owner: str) -> bool:

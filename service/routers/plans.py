@@ -119,7 +119,9 @@ async def create_plan(
             status_code=202,
             headers={"Location": f"/jobs/{job_id}", "Preference-Applied": "respond-async"},
         )
-    run = LocalRun(pool, body.model_dump(), hard_limit, request.app.state.workdir)
+    run = LocalRun(
+        pool, body.model_dump(), hard_limit, request.app.state.workdir, settings.track_context_s
+    )
     task = run.start()
     try:
         while not task.done():
@@ -137,7 +139,7 @@ async def create_plan(
         return Response(status_code=499)
     plan_id = new_plan_id()
     raw = with_plan_id(plan_id, result["encoded"])
-    await run_in_threadpool(store.put, plan_id, raw)
+    await run_in_threadpool(store.put, plan_id, raw, result.get("context"))
     return Response(
         raw,
         status_code=201,
