@@ -5,7 +5,9 @@ pair paths gamma_ij (SPEC.md section 6) with their arc-length coordinates, the r
 R'_ij(p_i), R'_ij(p_j) (section 4) as ids into a table of unique pockets, the per-pocket
 geodesic vectors of section 5, and which pair paths pass through every tree edge and
 vertex. A step then costs one reflex-leg query from the intruder's position plus a few
-batched line-of-sight tests, independent of the number of pairs.
+batched line-of-sight tests, independent of the number of pairs. The costly part of the
+context (pair paths, regions, cores, reach vectors) can be kept as bytes with the plan
+(:meth:`TrackingContext.to_bytes`, :meth:`TrackingContext.from_stored`, issue 15).
 
 The tracking *state* is a small JSON value (guard edge and parameter, the previous
 intruder position, the active pair, a fingerprint of the plan, the step count), so the
@@ -16,6 +18,7 @@ modules above it in this list, so the import graph has no cycle)::
 
     kernels    the compiled (numba) kernels and warm_up        (no package imports)
     pairs      pair paths gamma_ij, their regions R' and cores   (SPEC.md 4, 6, 7)
+    stored     the context's costly part, computed and as bytes  (issue 15)
     distances  region distances d(x, R'_ij(p_e)), batched        (SPEC.md 5)
     context    TrackingContext, its caches, plan_fingerprint     (SPEC.md 4-7, 10)
     state      the JSON state, StepResult, the input checks      (API.md POST /track)

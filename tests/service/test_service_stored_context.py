@@ -204,3 +204,28 @@ def test_migration_keeps_the_plans_stored_before(
             assert [int(v) for (v,) in versions.fetchall()] == [1, 2, 3]
     finally:
         store.close()
+
+
+def test_worker_builds_the_context_once_and_within_its_limit(
+    builds: list[int], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import json as json_module
+    import time
+
+    from proute.tracking import TrackingContext
+    from service.planning import run_plan_job
+    from service.schemas import PlanRequest
+
+    request = PlanRequest.model_validate({**REQUEST, "intruder_start": [0.5, 4.0]}).model_dump()
+    result = run_plan_job(request, 60.0, None, 60.0)
+    assert len(builds) == 1  # the guard start's context is the one stored
+    doc = json_module.loads(result["encoded"])
+    TrackingContext.from_stored(doc, result["context"])  # fits its document
+    assert run_plan_job(request, 60.0)["context"] is None  # no time given: none built
+    # a context that does not fit in its time is left out and the plan kept: a build
+    # that would take 30 s (a stand-in, interrupted by the worker's alarm at 0.05 s)
+    monkeypatch.setattr(stored, "precompute", lambda *args: time.sleep(30.0))
+    plain = PlanRequest.model_validate(REQUEST).model_dump()
+    late = run_plan_job(plain, 60.0, None, 0.05)
+    assert late["context"] is None
+    assert json_module.loads(late["encoded"])["route"] == doc["route"]
