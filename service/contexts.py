@@ -10,14 +10,17 @@ the pair paths, regions and reach vectors again.
 The cache is bounded by entries (``PROUTE_TRACK_CACHE_SIZE``) and by bytes
 (``PROUTE_TRACK_CACHE_BYTES``, issue 17): one 400-vertex comb's context held hundreds of
 megabytes, so a count alone did not bound memory. Each entry's size is measured once, in
-the build thread, by :func:`approx_bytes` (within 10 % of tracemalloc on a 100-vertex
-comb: 4.3 MB estimated, 4.7 MB traced; 0.37 s at load 12 on 2 cores). The newest entry
-is always kept, even when it alone is over the limit.
+a thread, by :func:`approx_bytes` (within 10 % of tracemalloc on a 100-vertex
+comb: 4.3 MB estimated, 4.7 MB traced; 0.37 s at load 12 on 2 cores): a document at
+once, a tracking context after the /track that needed it has been answered (issue 15:
+3-5 s for a 400-vertex comb's 120 MB, longer than loading it). The newest entry is
+always kept, even when it alone is over the limit.
 """
 
 from __future__ import annotations
 
 import asyncio
+import itertools
 import json
 import logging
 from collections import OrderedDict
@@ -43,7 +46,9 @@ def approx_bytes(root: Any, *, max_objects: int = MAX_SIZED_OBJECTS) -> int:
     ``sys.getsizeof`` of each object reached through containers, ``__dict__`` and
     ``__slots__``, plus ``nbytes`` of numpy arrays that own their data (a view counts its
     base once). Modules, classes and functions are not followed (they are shared by
-    every plan). Stops after ``max_objects`` objects (then an underestimate).
+    every plan). Floats inside containers of scalars count per reference
+    (:func:`_scalars_bytes`). Stops after ``max_objects`` objects (then an
+    underestimate).
     """
     import sys
     import types
@@ -73,9 +78,15 @@ def approx_bytes(root: Any, *, max_objects: int = MAX_SIZED_OBJECTS) -> int:
             continue
         total += sys.getsizeof(obj)
         if isinstance(obj, dict):
+            if _all_scalars(obj.keys()) and _all_scalars(obj.values()):
+                total += _scalars_bytes(itertools.chain(obj.keys(), obj.values()), seen)
+                continue
             stack.extend(obj.keys())
             stack.extend(obj.values())
         elif isinstance(obj, (list, tuple, set, frozenset)):
+            if _all_scalars(obj):
+                total += _scalars_bytes(obj, seen)
+                continue
             stack.extend(obj)
         else:
             attrs = getattr(obj, "__dict__", None)
@@ -86,6 +97,40 @@ def approx_bytes(root: Any, *, max_objects: int = MAX_SIZED_OBJECTS) -> int:
                 if value is not None:
                     stack.append(value)
     return total
+
+
+#: Types whose objects reference nothing :func:`approx_bytes` follows.
+_SCALARS = frozenset({int, float, bool, complex, str, bytes, type(None)})
+
+
+#: ``sys.getsizeof`` of every float.
+_FLOAT_BYTES = 24
+
+
+def _all_scalars(values: Any) -> bool:
+    """Whether every value is of a :data:`_SCALARS` type (an empty container: yes)."""
+    return set(map(type, values)) <= _SCALARS
+
+
+def _scalars_bytes(values: Any, seen: set[int]) -> int:
+    """What :func:`approx_bytes`'s loop counts for these values, in bulk.
+
+    They reference nothing it follows. Floats are counted per reference (24 bytes
+    each, an overestimate where a float is shared), the other values once each by id
+    (added to ``seen``). Why: a 400-vertex comb's tracking context holds a million
+    floats in tuples and millions of references to ints (issue 15): measuring it one
+    object at a time took 11 s of the plan's first /track, keeping every float's id
+    in ``seen`` 4 s of that.
+    """
+    import sys
+
+    values = list(values)
+    others = [v for v in values if type(v) is not float]
+    fresh = dict(zip(map(id, others), others, strict=True))
+    new = fresh.keys() - seen
+    seen.update(new)
+    floats = len(values) - len(others)
+    return floats * _FLOAT_BYTES + sum(map(sys.getsizeof, map(fresh.__getitem__, new)))
 
 
 @dataclass(frozen=True)
@@ -124,6 +169,7 @@ class ContextCache:
         self._entries: OrderedDict[str, CachedPlan] = OrderedDict()
         self._bytes: dict[str, int] = {}
         self._building: dict[tuple[str, bool], asyncio.Future[CachedPlan]] = {}
+        self._measuring: set[asyncio.Future[None]] = set()
         # issue 8: game grids per plan, game policies per (plan, guard_speed, dt)
         self._game: OrderedDict[tuple[Any, ...], Any] = OrderedDict()
         self._game_building: dict[tuple[Any, ...], asyncio.Future[Any]] = {}
@@ -137,6 +183,9 @@ class ContextCache:
         self._entries[plan_id] = entry
         self._entries.move_to_end(plan_id)
         self._bytes[plan_id] = nbytes
+        self._evict()
+
+    def _evict(self) -> None:
         while len(self._entries) > 1 and (
             len(self._entries) > self.size
             or (self.max_bytes is not None and self.bytes_held > self.max_bytes)
@@ -148,7 +197,29 @@ class ContextCache:
         self, plan_id: str, entry: CachedPlan | None, with_context: bool
     ) -> tuple[CachedPlan, int]:
         built = self._build(plan_id, entry, with_context)
-        return built, approx_bytes(built) if self.max_bytes is not None else 0
+        if self.max_bytes is None:
+            return built, 0
+        if with_context:  # measured after the answer (_measure)
+            return built, self._bytes.get(plan_id, 0)
+        return built, approx_bytes(built)
+
+    async def _measure(self, plan_id: str, entry: CachedPlan) -> None:
+        """Measure a context entry in a thread, then evict by bytes if need be.
+
+        After the first /track's answer, not before it (issue 15): measuring a
+        400-vertex comb's context (~120 MB of Python objects) takes seconds, while
+        loading it from its stored bytes takes about one. Until then the entry counts
+        with its document's size.
+        """
+        nbytes = await run_in_threadpool(approx_bytes, entry)
+        if self._entries.get(plan_id) is entry:
+            self._bytes[plan_id] = nbytes
+            self._evict()
+
+    async def measured(self) -> None:
+        """Wait for the pending measurements of :meth:`_measure` (tests, shutdown)."""
+        while self._measuring:
+            await asyncio.wait(set(self._measuring))
 
     def forget(self, plan_id: str) -> None:
         """Drop a deleted plan (this replica only: others keep theirs until evicted)."""
@@ -216,6 +287,10 @@ class ContextCache:
         else:
             future.set_result(built)
             self._remember(plan_id, built, nbytes)
+            if with_context and self.max_bytes is not None:
+                task = asyncio.ensure_future(self._measure(plan_id, built))
+                self._measuring.add(task)
+                task.add_done_callback(self._measuring.discard)
             return built
         finally:
             del self._building[key]

@@ -563,5 +563,8 @@ def _group(keys: IntArray, values: IntArray, n: int) -> tuple[tuple[int, ...], .
     small = keys.astype(np.uint16) if n <= 2**16 else keys
     order = np.argsort(small, kind="stable")
     bounds = np.concatenate(([0], np.cumsum(np.bincount(keys, minlength=n)))).tolist()
-    ordered = values[order].tolist()
+    # one int object per distinct value (tolist makes one per entry: ~28 bytes each, a
+    # million entries at 400 vertices, issue 15)
+    shared = list(range(int(values.max()) + 1)) if values.size else []
+    ordered = list(map(shared.__getitem__, values[order].tolist()))
     return tuple(tuple(ordered[lo:hi]) for lo, hi in itertools.pairwise(bounds))

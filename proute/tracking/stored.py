@@ -205,7 +205,10 @@ def _unpack(arrays: dict[str, NDArray[np.generic]], route: Route, n_reflex: int)
     )
     region_bounds = _offsets(region_sizes.reshape(-1).tolist()).tolist()
     ids = region_ids.tolist()
-    vertex_lists = flat.tolist()
+    # one int object per route vertex, shared by all paths (as for a built context's
+    # pair lists, TrackingContext._assemble)
+    shared = list(range(route.n_vertices))
+    vertex_lists = list(map(shared.__getitem__, flat.tolist()))
     cums = _path_cums(route, flat, path_offsets)
     pairs = []
     for q, ((i, j), (core_i, core_j), lo, hi) in enumerate(

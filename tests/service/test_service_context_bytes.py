@@ -55,3 +55,29 @@ def test_cache_evicts_by_bytes_and_keeps_the_newest() -> None:
 
     asyncio.run(scenario())
     store.close()
+
+
+def test_contexts_are_measured_after_the_answer_then_evicted() -> None:
+    from proute.document import encode_document, finite
+    from proute.pipeline import plan
+    from tests.scenes import SCENES
+
+    store = open_store("memory://")
+    for name in ("comb", "spiral"):
+        store.put(name, encode_document(finite(plan(SCENES[name], seed=1).to_dict())))
+    cache = ContextCache(store, size=100, max_bytes=2**40)
+
+    async def scenario() -> None:
+        comb = await cache.get("comb", with_context=True)
+        assert comb.context is not None  # answered before its measurement
+        await cache.measured()
+        assert cache._bytes["comb"] == approx_bytes(comb)
+        cache.max_bytes = cache._bytes["comb"] + 1  # room for the comb alone
+        await cache.get("spiral", with_context=True)
+        assert list(cache._entries) == ["comb", "spiral"]  # spiral not measured yet
+        await cache.measured()
+        assert cache._bytes["spiral"] > 0
+        assert list(cache._entries) == ["spiral"]  # measured: the oldest went
+
+    asyncio.run(scenario())
+    store.close()
