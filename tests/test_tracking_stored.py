@@ -137,3 +137,18 @@ def test_core_walk_equals_the_per_pair_walk(name: str) -> None:
             ctx.env, ctx.route, reps[pair.j].reflex_vertex, path[::-1], pair.cum, stars, memo
         )
         assert pair.cores == (a_i, a_j)
+
+
+def test_stored_paths_off_the_route_are_refused() -> None:
+    doc = _document("comb")
+    ctx = TrackingContext.from_document(doc)
+    pair = ctx.pairs[0]
+    a, b = pair.vertices[0], pair.vertices[-1]
+    joined = {tuple(sorted(e)) for e in ctx.route.edges.tolist()}
+    far = next(
+        v for v in range(ctx.route.n_vertices) if tuple(sorted((a, v))) not in joined and v != a
+    )
+    broken = type(pair)(pair.i, pair.j, (a, far, b), pair.cum[:3], pair.regions, pair.cores)
+    data = stored_module.Precomputed((broken, *ctx.pairs[1:]), ctx.pockets, ctx._reach)
+    with pytest.raises(InvalidState, match="no edge joins"):
+        TrackingContext.from_stored(doc, stored_module.encode(data, ctx.fingerprint))

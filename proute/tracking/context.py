@@ -550,7 +550,11 @@ def _pairs_through(
     known = np.array(
         sorted((lo * n_vertices + hi, e) for (lo, hi), e in edge_of.items()), dtype=np.int64
     ).reshape(-1, 2)
-    edges = known[np.searchsorted(known[:, 0], keys), 1] if keys.size else keys
+    rows = np.minimum(np.searchsorted(known[:, 0], keys), len(known) - 1)
+    if keys.size and not np.array_equal(known[rows, 0], keys):
+        # only bytes stored for another route get here (from_stored refuses them)
+        raise InvalidState("a pair path steps between route vertices that no edge joins")
+    edges = known[rows, 1] if keys.size else keys
     return (
         _group(edges, owner[1:][same], n_edges),
         _group(flat, owner, n_vertices),
