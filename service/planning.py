@@ -185,6 +185,11 @@ def _context_bytes(
     """
     from proute.tracking import TrackingContext
 
+    if doc.get("holes"):
+        # issue 19: P with holes is tracked by the game's policy, which has no stored
+        # context (its grid is rebuilt from speeds.game.grid); Algorithms 3 and 4 are
+        # the paper's, for simple polygons only
+        return None
     try:
         if use_alarm:
             signal.setitimer(signal.ITIMER_REAL, limit_s)
