@@ -112,7 +112,12 @@ def table_plans(args: argparse.Namespace) -> list[tuple[str, dict[str, Any]]]:
         cov = doc["coverage"]
         ok = inside and cov["uncovered_share"] <= 1e-6
         valid += ok
-        game = doc["speeds"]["game"]
+        game = doc["speeds"]["game"] or {
+            "v_estimate": None,
+            "v_conservative": None,
+            "seconds": 0.0,
+            "grid": {},
+        }  # not built in time
         finite += game["v_conservative"] is not None
         print(
             f"{name[:40]:40s} {len(rings[0]):5d} {len(rings) - 1:5d} "
@@ -151,7 +156,7 @@ def table_simulation(args: argparse.Namespace, plans: list[tuple[str, dict[str, 
     )
     kept: dict[float, list[float]] = {}
     for name, doc in plans:
-        v = doc["speeds"]["game"]["v_conservative"]
+        v = (doc["speeds"]["game"] or {}).get("v_conservative")
         if v is None:
             continue
         grid = build_game_grid(doc)
