@@ -435,7 +435,11 @@ def _check_geodesics(env: HoledEnvironment, rng: np.random.Generator, m: int = 5
     reflex = env.vertices[list(env.reflex_vertices)]
     for s in range(len(a)):
         visible = env.segments_in_polygon(a[s], b)
-        assert np.array_equal(got[s, visible], euclid[s, visible])
+        # equal up to rounding: the straight leg's length is computed once more there
+        # (hypothesis found a visible pair differing in the last bit)
+        np.testing.assert_allclose(
+            got[s, visible], euclid[s, visible], rtol=1e-12, atol=1e-12 * env.diam
+        )
         for t in range(len(b)):
             path = env.geodesic_path(a[s], b[t])
             assert np.array_equal(path[0], a[s]) and np.array_equal(path[-1], b[t])
