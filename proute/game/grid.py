@@ -93,7 +93,7 @@ for one sample against all targets at once by :func:`sees_many` (the batched for
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -805,13 +805,21 @@ def _spanning_trees(samples: FloatArray, sample_edges: IntArray) -> tuple[IntArr
     return (first, np.nonzero(second)[0])
 
 
-def _visibility(env: GameEnvironment, samples: FloatArray, targets: FloatArray) -> BoolArray:
-    """(G, T) line of sight from every sample to every target."""
+def _visibility(
+    env: GameEnvironment,
+    samples: FloatArray,
+    targets: FloatArray,
+    check: Callable[[], None] | None = None,
+) -> BoolArray:
+    """(G, T) line of sight from every sample to every target (``check()`` every 32
+    samples: the build's deadline)."""
     cones = _Cones.of(env)
     s_sites = classify_points(env, samples)
     t_sites = classify_points(env, targets)
     out = np.empty((len(samples), len(targets)), dtype=bool)
     for g in range(len(samples)):
+        if check is not None and g % 32 == 0:
+            check()
         site = PointSites(s_sites.kind[g : g + 1], s_sites.index[g : g + 1])
         out[g] = sees_many(env, samples[g], site, targets, t_sites, cones)
     return out
@@ -824,6 +832,7 @@ def _cell_visibility(
     centres: FloatArray,
     h: float,
     squares: tuple[FloatArray, FloatArray, IntArray] | None = None,
+    check: Callable[[], None] | None = None,
 ) -> tuple[BoolArray, BoolArray]:
     """(G, C) tables: sample sees the cell's centre; sample sees the cell whole.
 
@@ -833,7 +842,7 @@ def _cell_visibility(
     sample edges).
     """
     corners, incidence = _cell_vertices(cells, max(env.eps, 1e-12 * h))
-    vis = _visibility(env, samples, np.vstack([centres, corners]))
+    vis = _visibility(env, samples, np.vstack([centres, corners]), check)
     counts = np.asarray(incidence.sum(axis=1)).ravel()
     seen = (incidence @ vis[:, len(centres) :].T.astype(np.float32)).T
     whole = seen >= counts[None, :] - 0.5
@@ -1032,7 +1041,7 @@ def build_grid(
         check()
         centres = _cell_centres(cells, nominal)
         sees_centre, sees_cell = _cell_visibility(
-            env, samples, cells, centres, h, (nominal, sides, sample_edges)
+            env, samples, cells, centres, h, (nominal, sides, sample_edges), check
         )
         seen = sees_cell.any(axis=0) | (depth == max_split)
         if depth < min(grade_reflex, max_split):
@@ -1067,7 +1076,7 @@ def build_grid(
         )
         new_centres = _cell_centres(new_cells, new_nominal)
         new_sc, new_cell = _cell_visibility(
-            env, samples, new_cells, new_centres, h, (new_nominal, new_sides, sample_edges)
+            env, samples, new_cells, new_centres, h, (new_nominal, new_sides, sample_edges), check
         )
         cells = np.concatenate([cells[~split], new_cells])
         nominal = np.vstack([nominal[~split], new_nominal])
