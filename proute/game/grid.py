@@ -746,17 +746,23 @@ def _tree_distances(samples: FloatArray, sample_edges: IntArray) -> FloatArray:
     return shortest_path(graph, method="D", directed=False)
 
 
+#: At most this many spanning trees of a sample graph with cycles (each costs one more
+#: product per sub-step of the conservative game).
+MAX_SPANNING_TREES = 4
+
+
 def _spanning_trees(samples: FloatArray, sample_edges: IntArray) -> tuple[IntArray, ...]:
-    """Two spanning trees of a sample graph with cycles, as indices into ``sample_edges``.
+    """Spanning trees of a sample graph with cycles, as indices into ``sample_edges``.
 
     Empty when the graph is a forest (the route is a tree: the sample tree is the only
     one, and nothing changes). Else the first is the shortest-path tree from sample 0;
     each edge it leaves out closes one fundamental cycle, and the second tree puts that
-    edge back and cuts the cycle's edge half the cycle's length away instead. A path
+    edge back and cuts the cycle's edge half the cycle's length away instead (a path
     shorter than half of a cycle cannot hold both cuts of that cycle, so every such move
-    lies in one of the two trees. When the second set of cuts does not give a spanning
-    tree (cycles sharing edges), only the first tree is returned: fewer moves, still
-    sound.
+    lies in one of the two trees), when that gives a spanning tree (not when cycles share
+    edges). Then shortest-path trees from the extreme samples, up to
+    :data:`MAX_SPANNING_TREES` distinct trees. Each tree's moves are real route paths, so
+    more trees only allow more moves: still sound.
     """
     g = len(samples)
     if len(sample_edges) == 0:
@@ -773,17 +779,39 @@ def _spanning_trees(samples: FloatArray, sample_edges: IntArray) -> tuple[IntArr
     graph = sparse.csr_array(
         (np.maximum(w, 1e-300), (sample_edges[:, 0], sample_edges[:, 1])), shape=(g, g)
     )
-    _, pred = shortest_path(graph, method="D", directed=False, indices=0, return_predecessors=True)
-    row = np.asarray(pred).ravel()
     key = {(min(a, b), max(a, b)): k for k, (a, b) in enumerate(sample_edges.tolist())}
-    in_first = np.zeros(len(sample_edges), dtype=bool)
-    for v in range(g):
-        u = int(row[v])
-        if u >= 0:
-            in_first[key[(min(u, v), max(u, v))]] = True
+
+    def spt(root: int) -> BoolArray:
+        _, pred = shortest_path(
+            graph, method="D", directed=False, indices=root, return_predecessors=True
+        )
+        row = np.asarray(pred).ravel()
+        mask = np.zeros(len(sample_edges), dtype=bool)
+        for v in range(g):
+            u = int(row[v])
+            if u >= 0:
+                mask[key[(min(u, v), max(u, v))]] = True
+        return mask
+
+    in_first = spt(0)
     if in_first.sum() != g - 1:
         return ()  # several components: the game's other parts assume one sample tree
     first = np.nonzero(in_first)[0]
+    trees = [first]
+    # shortest-path trees from the samples farthest west, east, south and north cut the
+    # cycles elsewhere (cycles that share edges, where the antipodal cuts below fail)
+    for root in dict.fromkeys(
+        int(k)
+        for k in (
+            np.argmin(samples[:, 0]),
+            np.argmax(samples[:, 0]),
+            np.argmin(samples[:, 1]),
+            np.argmax(samples[:, 1]),
+        )
+    ):
+        other = np.nonzero(spt(root))[0]
+        if len(trees) < MAX_SPANNING_TREES - 1 and not any(np.array_equal(other, t) for t in trees):
+            trees.append(other)
     index = TreeIndex(g, sample_edges[first], w[first])
     second = in_first.copy()
     for e in np.nonzero(~in_first)[0]:
@@ -800,9 +828,9 @@ def _spanning_trees(samples: FloatArray, sample_edges: IntArray) -> tuple[IntArr
         sparse.csr_array((np.ones(len(tree)), (tree[:, 0], tree[:, 1])), shape=(g, g)),
         directed=False,
     )
-    if second.sum() != g - 1 or n2 != 1:
-        return (first,)
-    return (first, np.nonzero(second)[0])
+    if second.sum() == g - 1 and n2 == 1:
+        trees.insert(1, np.nonzero(second)[0])
+    return tuple(trees)
 
 
 def _visibility(
