@@ -22,13 +22,15 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import replace
 from typing import Any, ClassVar
 
 from optim.refine import refine as refine_route
 from proute.document import finish_document, finite
 from proute.errors import OutsidePolygon, ProuteError
 from proute.geometry import Environment
-from proute.pipeline import Stage, plan
+from proute.pipeline import UNBOUNDED_REPAIR, Plan, Stage, plan, repair
+from proute.repair import unbounded_key
 
 __all__ = ["DEFAULT_REFINE_TIME_LIMIT_S", "RRT_SHARE", "ProgressReport", "plan_document"]
 
@@ -138,6 +140,31 @@ def _guard_start(doc: dict[str, Any], start: list[float]) -> None:
     doc["guard_start"] = step.to_dict()["guard"]
 
 
+def _repair_unbounded(
+    unrefined: Plan, result: Plan, refined: Callable[[Plan], Plan], left: Callable[[], float]
+) -> Plan:
+    """Issue 15's moves when the refined v' is unbounded; the better refined plan.
+
+    :func:`proute.pipeline.repair` (merges, then more runs of Algorithm 1) on the
+    unrefined plan within what is left of the budget; when it found a better simplified
+    route, that route is refined too, and the refined plan with the lower v' (then fewer
+    unbounded pairs; the first on a tie) is kept. Either way the kept plan's document
+    lists what was tried (``unbounded_repair``; with ``repaired_refined_v_prime`` when
+    the repaired route was refined and not kept).
+    """
+    repaired = repair(unrefined, time_limit_s=None if math.isinf(left()) else left())
+    section = repaired.extras.get(UNBOUNDED_REPAIR)
+    if section is None:
+        return result
+    if unbounded_key(repaired.speeds) < unbounded_key(unrefined.speeds):
+        candidate = refined(repaired)
+        if unbounded_key(candidate.speeds) < unbounded_key(result.speeds):
+            return candidate
+        # refined, the repaired route was not better: the first plan is kept
+        section = {**section, "repaired_refined_v_prime": candidate.v_prime}
+    return replace(result, extras={**result.extras, UNBOUNDED_REPAIR: section})
+
+
 def plan_document(
     polygon: Any,
     *,
@@ -223,23 +250,32 @@ def plan_document(
         time_limit_s=None if time_limit_s is None else max(left(), 1e-3),
         progress=report.on_stage,
         robot_radius=robot_radius,
+        # with refinement, issue 15's moves wait for the refined v' (the refiner makes
+        # most unbounded simplified routes finite: 9 of 11 in bench/unbounded.py)
+        unbounded_repair=not refine,
     )
     if refine:
-        # the refiner gets what is left of the plan's budget (its own limit, when given, is
-        # an override capped by that); with nothing left it reports a budget_exhausted
-        # stage holding the simplified route
-        limit = max(left(), 0.0)
-        if refine_time_limit_s is not None:
-            limit = min(limit, refine_time_limit_s)
-        if math.isinf(limit):
-            limit = DEFAULT_REFINE_TIME_LIMIT_S
-        result = refine_route(
-            result,
-            slide_representatives=slide_representatives,
-            max_iterations=refine_iterations,
-            time_limit_s=limit,
-            progress=report.on_refine,
-        )
+
+        def refined(unrefined: Plan) -> Plan:
+            # the refiner gets what is left of the plan's budget (its own limit, when
+            # given, is an override capped by that); with nothing left it reports a
+            # budget_exhausted stage holding the simplified route
+            limit = max(left(), 0.0)
+            if refine_time_limit_s is not None:
+                limit = min(limit, refine_time_limit_s)
+            if math.isinf(limit):
+                limit = DEFAULT_REFINE_TIME_LIMIT_S
+            return refine_route(
+                unrefined,
+                slide_representatives=slide_representatives,
+                max_iterations=refine_iterations,
+                time_limit_s=limit,
+                progress=report.on_refine,
+            )
+
+        unrefined, result = result, refined(result)
+        if not result.speeds.bounded and left() > 0.0:
+            result = _repair_unbounded(unrefined, result, refined, left)
         report.on_stage(result.stages[-1])
     if game:
         # issue 8: the pursuit game's minimum speed of the final route, as speeds.game

@@ -29,6 +29,7 @@ import numpy as np
 
 from proute.errors import InvalidState
 from proute.geometry import Environment
+from proute.repair import unbounded_explanation
 from proute.route import Representative, Route
 
 if TYPE_CHECKING:  # proute.pipeline imports this module
@@ -139,6 +140,11 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
         doc["refinement"] = extras["refinement"]
     if "game" in extras:
         doc["speeds"]["game"] = extras["game"]
+    if "unbounded_repair" in extras:  # issue 15: what was tried on an unbounded v'
+        doc["unbounded_repair"] = extras["unbounded_repair"]
+    why = unbounded_explanation(plan.env, plan.route, plan.speeds, extras.get("unbounded_repair"))
+    if why is not None:
+        doc["unbounded"] = why
     return doc
 
 
@@ -281,6 +287,10 @@ def finish_document(
     warning = lonlat_warning(ring)
     if warning is not None:
         doc.setdefault("warnings", []).append(warning)
+    if doc.get("unbounded"):  # issue 15: why no finite speed, in the client's warnings
+        doc.setdefault("warnings", []).append(
+            {"code": "unbounded_v_prime", "message": doc["unbounded"]["reason"]}
+        )
     if "trees" not in include:
         for stage in doc.get("stages") or []:
             if stage.pop("route", None) is not None:

@@ -26,13 +26,14 @@ from proute.document import plan_to_dict
 from proute.errors import InvalidOption, PlannerExhausted
 from proute.geometry import Environment
 from proute.prune import prune
+from proute.repair import derived_seed, merge_unbounded_pairs, unbounded_key
 from proute.representatives import assign_representatives
 from proute.route import Representative, Route
 from proute.rrt import RRTOptions, ValidityChecker, extend_to_regions, grow_rrt
 from proute.simplify import simplify
 from proute.speeds import SpeedReport, compute_speeds
 
-__all__ = ["Plan", "Stage", "plan"]
+__all__ = ["Plan", "Stage", "plan", "repair"]
 
 #: Stage status when the plan's time budget ran out (issue 15).
 BUDGET_EXHAUSTED = "budget_exhausted"
@@ -41,6 +42,15 @@ BUDGET_EXHAUSTED = "budget_exhausted"
 TABLE_SECONDS = "table_seconds"
 #: The clock of the plan's budget (a module attribute so tests can drive it).
 _clock = time.perf_counter
+#: Further runs of Algorithm 1 when the simplified v' is unbounded (issue 15).
+RRT_RETRIES = 4
+#: Share of the budget left after the first attempt that the retries may use.
+RETRY_SHARE = 0.5
+#: Plan.extras key (and plan document section) of what was tried on an unbounded v'.
+UNBOUNDED_REPAIR = "unbounded_repair"
+#: Plan.extras key of one attempt's merge moves (not in the document, which lists them
+#: under ``unbounded_repair``).
+_MERGES = "_merges"
 
 
 @dataclass(frozen=True)
@@ -98,6 +108,9 @@ class Plan:
     route_env
         Footprint only (issue 18): the route region P (-) r, where every route edge must
         lie (the refiner's corridors use it); None: the route may use all of P.
+    repair_context
+        What :func:`repair` needs to run Algorithm 1 again (issue 15; set by
+        :func:`plan`, None otherwise). Not part of the document.
     """
 
     env: Environment
@@ -110,6 +123,7 @@ class Plan:
     unserved: tuple[int, ...] = ()
     extras: Mapping[str, Any] = field(default_factory=dict)
     route_env: Environment | None = None
+    repair_context: Any = field(default=None, repr=False)
 
     @property
     def v_prime(self) -> float:
@@ -178,6 +192,7 @@ def plan(
     progress: Callable[[Stage], None] | None = None,
     time_limit_s: float | None = None,
     robot_radius: float = 0.0,
+    unbounded_repair: bool = True,
 ) -> Plan:
     """Plan a p-route: Algorithms 1, 2, representatives, Algorithm 5, speeds (SPEC.md 6-8).
 
@@ -205,6 +220,11 @@ def plan(
     robot_radius
         The guard's radius r (input units, issue 18): the route keeps clearance r from
         every wall (it is planned in P (-) r, :mod:`proute.footprint`); 0 is a point guard.
+    unbounded_repair
+        Only when the simplified v' is unbounded (issue 15): :func:`repair` with its
+        defaults (merge moves, then up to :data:`RRT_RETRIES` more runs of Algorithm 1)
+        within what is left of ``time_limit_s``. A plan with a finite simplified v' is
+        the same with or without it.
 
     Returns
     -------
@@ -248,6 +268,181 @@ def plan(
     if time_limit_s is not None:
         options = replace(options, time_limit_s=min(options.time_limit_s, max(left(), 1e-3)))
     checker = ValidityChecker(env if region is None else region.env)
+    attempt = _Attempt(env, intruder_speed, checker, region, rng, options)
+    first = _run_attempt(attempt, rng, seed_used, options, report, left, time_limit_s)
+    first = replace(first, repair_context=attempt)
+    if not unbounded_repair:
+        return first
+    return repair(first, time_limit_s=None if time_limit_s is None else left())
+
+
+def repair(
+    first: Plan,
+    *,
+    time_limit_s: float | None = None,
+    rrt_retries: int = RRT_RETRIES,
+    merge: bool = True,
+) -> Plan:
+    """Issue 15's moves on a plan whose simplified v' is unbounded; the best plan found.
+
+    1. Merge (``merge``): give both reflex vertices of an unbounded pair one
+       representative in R(u) ∩ R(w) (:func:`proute.repair.merge_unbounded_pairs`),
+       kept when the exact v' is lower.
+    2. While v' is unbounded: rerun Algorithm 1 (then prune, representatives, simplify
+       and the merge) with the seed :func:`proute.repair.derived_seed` of the request's
+       seed and k = 1, 2, ... (of a number drawn from the request's generator when a
+       Generator was passed in), at most ``rrt_retries`` times. The retries share
+       :data:`RETRY_SHARE` of ``time_limit_s``; one starts only while the first
+       attempt's seconds still fit in what is left of that share.
+
+    The kept plan is the attempt with the lowest v' (then the fewest unbounded pairs;
+    the earliest on a tie): its stages (the merge inside its simplified stage), and
+    ``extras["unbounded_repair"]``: ``attempts`` (``{"seed", "v_prime",
+    "unbounded_pairs", "merges"}`` or ``{"seed", "error"}``), ``kept`` (its index),
+    ``seconds`` (all of the repair, the kept stages included). A plan with a finite
+    simplified v', a plan whose simplified stage did not run (budget) and a plan not
+    made by :func:`plan` (no ``repair_context``) are returned unchanged.
+
+    Parameters
+    ----------
+    first
+        A plan from :func:`plan` (with ``unbounded_repair=False``, or a refined one's
+        unrefined input: its stages must end with ``simplified``).
+    time_limit_s
+        The budget of the repair; None: no limit (every retry runs: deterministic).
+    rrt_retries, merge
+        Which moves to make.
+    """
+    attempt = first.repair_context
+    if (
+        attempt is None
+        or first.speeds.bounded
+        or first.stages[-1].name != "simplified"
+        or first.stages[-1].status != "done"
+    ):
+        return first
+    if rrt_retries < 0:
+        raise InvalidOption(f"rrt_retries must be >= 0, got {rrt_retries}", field="rrt_retries")
+    started = _clock()
+    end = math.inf if time_limit_s is None else started + time_limit_s
+
+    def left() -> float:
+        return end - _clock()
+
+    best = attempt.merged(first, left) if merge else first
+    best_index, entries = 0, [_attempt_entry(first.seed, best)]
+    first_seconds = sum(s.seconds for s in first.stages)
+    share_end = _clock() + RETRY_SHARE * max(left(), 0.0)
+
+    def share_left() -> float:
+        return share_end - _clock()
+
+    base = first.seed if first.seed is not None else int(attempt.rng.integers(2**62))
+    for k in range(1, rrt_retries + 1):
+        if best.speeds.bounded or share_left() <= first_seconds:
+            break
+        seed_k = derived_seed(base, k)
+        opts = attempt.options
+        opts = replace(opts, time_limit_s=min(opts.time_limit_s, max(share_left(), 1e-3)))
+        try:
+            candidate = _run_attempt(
+                attempt,
+                np.random.default_rng(seed_k),
+                first.seed,
+                opts,
+                lambda _: None,
+                share_left,
+                None if math.isinf(share_left()) else max(share_left(), 0.0),
+            )
+        except PlannerExhausted as exc:
+            entries.append({"seed": seed_k, "error": exc.message})
+            continue
+        if merge and not candidate.speeds.bounded and candidate.stages[-1].status == "done":
+            candidate = attempt.merged(candidate, share_left)
+        entries.append(_attempt_entry(seed_k, candidate))
+        if unbounded_key(candidate.speeds) < unbounded_key(best.speeds):
+            best, best_index = candidate, k
+    section = {"attempts": entries, "kept": best_index, "seconds": _clock() - started}
+    extras = {key: v for key, v in best.extras.items() if key != _MERGES}
+    return replace(best, extras={**extras, UNBOUNDED_REPAIR: section}, repair_context=attempt)
+
+
+def _attempt_entry(seed: int | None, attempt: Plan) -> dict[str, Any]:
+    """One attempt of ``unbounded_repair.attempts``."""
+    return {
+        "seed": seed,
+        "v_prime": attempt.v_prime,
+        "unbounded_pairs": unbounded_key(attempt.speeds)[1],
+        "merges": list(attempt.extras.get(_MERGES, ())),
+    }
+
+
+class _Attempt:
+    """One run of the pipeline's stages on one environment (Algorithm 1 to simplified).
+
+    Issue 15's retries (:func:`repair`) run it again with another generator; everything
+    that does not depend on the seed (the environment, the validity checker, the
+    footprint region, the RRT options) is shared between the runs; ``rng`` is the
+    request's generator (a retry's base seed is drawn from it when no seed was given).
+    """
+
+    def __init__(
+        self,
+        env: Environment,
+        intruder_speed: float,
+        checker: ValidityChecker,
+        region: Any,
+        rng: np.random.Generator,
+        options: RRTOptions,
+    ) -> None:
+        self.env, self.intruder_speed = env, intruder_speed
+        self.checker, self.region = checker, region
+        self.rng, self.options = rng, options
+
+    def merged(self, attempt: Plan, left: Callable[[], float]) -> Plan:
+        """``attempt`` after the merge moves, inside its simplified stage (issue 15)."""
+        t0 = _clock()
+        result = merge_unbounded_pairs(
+            self.env,
+            attempt.route,
+            attempt.speeds,
+            intruder_speed=self.intruder_speed,
+            route_env=self.env if self.region is None else self.region.env,
+            time_left=left,
+            table_seconds=float(attempt.extras.get(TABLE_SECONDS, 0.0)),
+        )
+        last = attempt.stages[-1]
+        last = replace(
+            last,
+            route=result.route,
+            v_prime=result.speeds.v_prime,
+            seconds=last.seconds + (_clock() - t0),
+        )
+        return replace(
+            attempt,
+            route=result.route,
+            speeds=result.speeds,
+            stages=(*attempt.stages[:-1], last),
+            extras={**attempt.extras, _MERGES: list(result.moves)},
+        )
+
+
+def _run_attempt(
+    ctx: _Attempt,
+    rng: np.random.Generator,
+    seed_used: int | None,
+    options: RRTOptions,
+    report: Callable[[Stage], None],
+    left: Callable[[], float],
+    time_limit_s: float | None,
+) -> Plan:
+    """Algorithm 1, prune, representatives, simplify and their speed tables.
+
+    ``left`` is the budget left (``math.inf`` without one); ``time_limit_s`` is None
+    when there is no budget. Raises PlannerExhausted as :func:`plan` does.
+    """
+    env, intruder_speed = ctx.env, ctx.intruder_speed
+    checker, region = ctx.checker, ctx.region
     t0 = _clock()
     grown = grow_rrt(
         env,
@@ -347,12 +542,12 @@ def plan(
         # extra speed tables are paid only then.
         simplified = simplify(route_env, route, accept=_no_rise(env, intruder_speed, unserved))
         speeds = compute_speeds(env, simplified, intruder_speed=intruder_speed, unserved=unserved)
+    extras: dict[str, Any] = {TABLE_SECONDS: t_table}
     t_simplify = _clock() - t0
 
     stage_simplified = Stage("simplified", simplified, speeds.v_prime, t_simplify)
     report(stage_simplified)
     stages = (stage_rrt, stage_pruned, stage_simplified)
-    extras = {TABLE_SECONDS: t_table}
     if region is not None:
         extras.update(_footprint_extras(region, blocked))
     return Plan(

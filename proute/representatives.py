@@ -30,7 +30,7 @@ from proute.geometry.predicates import cross2
 from proute.geometry.visibility import vertex_seen_by
 from proute.route import Representative, Route
 
-__all__ = ["RepresentativeResult", "assign_representatives", "insert_point"]
+__all__ = ["RepresentativeResult", "assign_representatives", "insert_point", "route_point_in"]
 
 FloatArray = NDArray[np.float64]
 
@@ -111,11 +111,23 @@ def _representative_for(env: Environment, route: Route, k: int) -> tuple[Route, 
     if candidates:
         _, point, edge = min(candidates, key=lambda c: c[0])
         return insert_point(route, point, edge, tol)
-    region = env.star_region_shape(k).buffer(10 * env.eps)
+    return route_point_in(route, env.star_region_shape(k).buffer(10 * env.eps), v, tol)
+
+
+def route_point_in(
+    route: Route, region: shapely.Geometry, near: FloatArray, tol: float
+) -> tuple[Route, int] | None:
+    """A route vertex in ``region``: step 3 of the module rule (None: the route misses it).
+
+    The existing vertex in ``region`` nearest to ``near``, else the midpoint of the
+    longest piece of route ∩ region, inserted as a vertex (within ``tol`` of an edge's
+    endpoint, that endpoint). Also used to give two reflex vertices one shared
+    representative in R(u) ∩ R(w) (:mod:`proute.repair`, issue 15).
+    """
     inside = shapely.covers(region, shapely.points(route.vertices))
     if np.any(inside):
         idx = np.nonzero(inside)[0]
-        nearest = idx[np.argmin(np.hypot(*(route.vertices[idx] - v).T))]
+        nearest = idx[np.argmin(np.hypot(*(route.vertices[idx] - near).T))]
         return route, int(nearest)
     if len(route.edges) == 0:
         return None
