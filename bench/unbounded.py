@@ -101,9 +101,20 @@ def run_one(name: str, n: int, verts: list[list[float]], args: argparse.Namespac
         "v_prime": doc["speeds"]["v_prime"],
         "status": sorted({s["status"] for s in doc["stages"]}),
         "pairs": unbounded_pairs(doc),
-        "retries": (doc.get("rrt_retries") or {}).get("tried"),
+        "repair": _repair_summary(doc.get("unbounded_repair")),
     }
     return row
+
+
+def _repair_summary(section: dict[str, Any] | None) -> str | None:
+    """``unbounded_repair`` in brief: attempts, the kept one, merges kept (None: absent)."""
+    if not section:
+        return None
+    attempts = section["attempts"]
+    merged = sum(
+        1 for a in attempts for m in a.get("merges") or [] if "kept" in m.get("outcome", "")
+    )
+    return f"repair: {len(attempts)} attempt(s), kept #{section['kept']}, {merged} merge(s) kept"
 
 
 def _fmt(v: Any) -> str:
@@ -117,7 +128,7 @@ def print_row(row: dict[str, Any]) -> None:
         return
     v = " ".join(f"{_fmt(row['v'][k]):>7}" for k in STAGES)
     status = ",".join(row["status"])
-    tried = "" if row.get("retries") is None else f" seeds tried {row['retries']}"
+    tried = "" if row.get("repair") is None else f" {row['repair']}"
     print(
         f"{row['name'][:40]:40} {row['n']:>4} {v} {row['seconds']:>6.1f} "
         f"{len(row['pairs']):>4} {status}{tried}"
@@ -152,7 +163,8 @@ def class_table(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
 def print_classes(tables: dict[str, dict[str, dict[str, Any]]]) -> None:
     """The class tables of one or more runs side by side."""
     print(
-        f"\n{'run':10} {'class':8} {'plans':>5} {'errors':>6} {'unbnd':>5} {'med v':>8} {'med s':>6}"
+        f"\n{'run':10} {'class':8} {'plans':>5} {'errors':>6} {'unbnd':>5} "
+        f"{'med v':>8} {'med s':>6}"
     )
     for run, table in tables.items():
         for cls, t in table.items():
