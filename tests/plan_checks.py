@@ -5,6 +5,8 @@ Every check uses shapely as the oracle, not the predicates under test.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import shapely
 
@@ -102,3 +104,12 @@ def check_pruned_leaves(route: Route) -> None:
     leaves = np.nonzero(route.degrees <= 1)[0]
     if route.n_vertices > 1:
         assert set(leaves.tolist()) <= route.protected
+
+
+def untimed(value: Any) -> Any:
+    """A plan document (or part) without its wall-clock ``seconds``."""
+    if isinstance(value, dict):
+        return {k: untimed(v) for k, v in value.items() if k != "seconds"}
+    if isinstance(value, list):
+        return [untimed(v) for v in value]
+    return value

@@ -18,6 +18,7 @@ import optim.pipeline as optim_pipeline
 from proute.document import finish_document
 from proute.pipeline import UNBOUNDED_REPAIR, plan, repair
 from proute.repair import derived_seed
+from tests.plan_checks import untimed
 from tests.scenes import SCENES, shared_polygons
 from tests.test_planner import check_plan
 
@@ -32,15 +33,6 @@ def _shared(name: str) -> list[list[float]]:
     if name not in found:
         pytest.skip(f"shared polygon {name} not available")
     return found[name]
-
-
-def _strip(value: Any) -> Any:
-    """A document without its wall-clock seconds."""
-    if isinstance(value, dict):
-        return {k: _strip(v) for k, v in value.items() if k != "seconds"}
-    if isinstance(value, list):
-        return [_strip(v) for v in value]
-    return value
 
 
 def test_derived_seeds_are_deterministic_and_distinct() -> None:
@@ -75,7 +67,7 @@ def test_retry_keeps_the_best_attempt_and_is_deterministic() -> None:
     verts = _shared(RETRY_FIXES)
     p = plan(verts, seed=0)
     again = plan(verts, seed=0)
-    assert _strip(p.to_dict()) == _strip(again.to_dict())
+    assert untimed(p.to_dict()) == untimed(again.to_dict())
     assert math.isfinite(p.v_prime)
     check_plan(p)
     section = p.to_dict()[UNBOUNDED_REPAIR]
@@ -121,7 +113,7 @@ def test_finite_plans_are_those_without_the_moves(name: str, seed: int) -> None:
     with_moves = plan(SCENES[name], seed=seed)
     without = plan(SCENES[name], seed=seed, unbounded_repair=False)
     assert math.isfinite(without.v_prime)
-    assert _strip(with_moves.to_dict()) == _strip(without.to_dict())
+    assert untimed(with_moves.to_dict()) == untimed(without.to_dict())
 
 
 def test_refined_finite_plans_never_reach_the_moves(monkeypatch: pytest.MonkeyPatch) -> None:

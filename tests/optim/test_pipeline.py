@@ -15,15 +15,8 @@ from proute.pipeline import plan
 from service.planning import pipeline_options
 from service.planning import plan_document as service_plan_document
 from service.schemas import PlanRequest
+from tests.plan_checks import untimed
 from tests.scenes import SCENES
-
-
-def _untimed(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _untimed(v) for k, v in value.items() if k != "seconds"}
-    if isinstance(value, list):
-        return [_untimed(v) for v in value]
-    return value
 
 
 def test_the_service_adapter_runs_the_same_composition() -> None:
@@ -37,7 +30,7 @@ def test_the_service_adapter_runs_the_same_composition() -> None:
     assert "time_limit_s" not in options["rrt"]  # the pipeline gives the RRT its share
     direct = plan_document(**options)
     served = service_plan_document(body)
-    assert _untimed(direct) == _untimed(served)
+    assert untimed(direct) == untimed(served)
     assert direct["guard_start"] is not None
     assert direct["summary"]["feasible"] is True
     assert all("route" not in s for s in direct["stages"])  # trees only on request
