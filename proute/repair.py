@@ -32,6 +32,7 @@ from shapely.ops import nearest_points
 
 from proute.geometry import Environment
 from proute.geometry.predicates import point_segment_distance
+from proute.prune import prune
 from proute.representatives import assign_representatives, insert_point, route_point_in
 from proute.route import Representative, Route
 from proute.simplify import simplify
@@ -204,8 +205,9 @@ def merge_unbounded_pairs(
     For each unbounded pair's reflex vertices u, w (in table order, each pair once): the
     target is the intersection of the star regions of u, w and the reflex vertices
     already sharing a representative with them (else R(u) ∩ R(w)); a tree vertex is put
-    in it (:func:`_branch_into`), the group's representatives move there, reflex
-    vertices the branch brings into view get theirs (SPEC.md section 6; a move is
+    in it (:func:`_branch_into`), the group's representatives move there, branches left
+    serving nothing are pruned (Algorithm 2), reflex vertices the branch brings into
+    view get theirs (SPEC.md section 6; a move is
     refused when one cannot), and the exact table of the result and of its
     simplification is computed. A move that removes the pair without adding unbounded
     pairs is followed (a merge often uncovers the next pair of a door); the route
@@ -287,7 +289,8 @@ def _merge_step(
         if branch is None:
             continue
         grown, vertex = branch
-        assigned = assign_representatives(env, _merged(grown, group, vertex))
+        # the branch to a representative that moved away may now serve nothing
+        assigned = assign_representatives(env, prune(_merged(grown, group, vertex)))
         if assigned.needs_growth:
             why = (
                 f"the branch sees reflex vertices {list(assigned.needs_growth)} "
