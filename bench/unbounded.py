@@ -111,9 +111,9 @@ def _repair_summary(section: dict[str, Any] | None) -> str | None:
     if not section:
         return None
     attempts = section["attempts"]
-    merged = sum(
-        1 for a in attempts for m in a.get("merges") or [] if "kept" in m.get("outcome", "")
-    )
+    from proute.repair import MERGE_KEPT
+
+    merged = sum(1 for a in attempts for m in a.get("merges") or [] if m["outcome"] == MERGE_KEPT)
     return f"repair: {len(attempts)} attempt(s), kept #{section['kept']}, {merged} merge(s) kept"
 
 

@@ -371,7 +371,7 @@ def _attempt_entry(seed: int | None, attempt: Plan) -> dict[str, Any]:
     """One attempt of ``unbounded_repair.attempts``."""
     return {
         "seed": seed,
-        "v_prime": attempt.v_prime,
+        "v_prime": attempt.v_prime if attempt.speeds.bounded else None,
         "unbounded_pairs": unbounded_key(attempt.speeds)[1],
         "merges": list(attempt.extras.get(_MERGES, ())),
     }

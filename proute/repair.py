@@ -40,6 +40,7 @@ from proute.speeds import SpeedReport, compute_speeds
 
 __all__ = [
     "MAX_MERGE_MOVES",
+    "MERGE_KEPT",
     "MergeResult",
     "derived_seed",
     "merge_unbounded_pairs",
@@ -51,6 +52,8 @@ __all__ = [
 MAX_MERGE_MOVES = 6
 #: Unbounded pairs listed in the plan document's ``unbounded`` section (all are counted).
 MAX_PAIRS_LISTED = 20
+#: ``outcome`` of a merge move that lowered v' (or the number of unbounded pairs).
+MERGE_KEPT = "merged: v' lower, kept"
 #: Tree vertices tried as the start of a straight branch into R(u) ∩ R(w).
 _BRANCH_STARTS = 12
 
@@ -262,7 +265,7 @@ def merge_unbounded_pairs(
         route, speeds = step
         if unbounded_key(speeds) < unbounded_key(best_speeds):
             best_route, best_speeds = route, speeds
-            move["outcome"] = "merged: v' lower, kept"
+            move["outcome"] = MERGE_KEPT
         else:
             move["outcome"] = "merged: the pair is gone, as many unbounded pairs remain"
     return MergeResult(best_route, best_speeds, tuple(moves))
@@ -344,13 +347,7 @@ def unbounded_explanation(
                 "star_regions_intersect": meet,
             }
         )
-    attempts = (repair or {}).get("attempts") or []
-    tried = (
-        f"{len(attempts)} Algorithm 1 run(s) (seeds {[a.get('seed') for a in attempts]}), "
-        f"{sum(len(a.get('merges') or []) for a in attempts)} merge move(s)"
-        if attempts
-        else "no repair move (the budget ran out, or it was disabled)"
-    )
+    tried = _tried(repair)
     if speeds.unserved:
         reason = (
             f"the route sees reflex vertices {list(speeds.unserved)} but never meets their "
@@ -372,3 +369,19 @@ def unbounded_explanation(
         "tried": tried,
         "reason": reason,
     }
+
+
+def _tried(repair: dict[str, Any] | None) -> str:
+    """The ``unbounded_repair`` section in one phrase."""
+    attempts = (repair or {}).get("attempts") or []
+    if not attempts:
+        return "no repair move (the budget ran out, or the moves were disabled)"
+    merges = [m for a in attempts for m in a.get("merges") or []]
+    kept = sum(1 for m in merges if m.get("outcome") == MERGE_KEPT)
+    phrase = (
+        f"{len(attempts)} Algorithm 1 run(s) (seeds {[a.get('seed') for a in attempts]}), "
+        f"{len(merges)} unbounded pair(s) considered for a merge ({kept} merge(s) kept)"
+    )
+    if repair and "repaired_refined_v_prime" in repair:
+        phrase += "; the repaired route, refined, was not better than the first plan"
+    return phrase

@@ -73,9 +73,10 @@ def test_retry_keeps_the_best_attempt_and_is_deterministic() -> None:
     section = p.to_dict()[UNBOUNDED_REPAIR]
     attempts = section["attempts"]
     assert len(attempts) >= 2 and attempts[0]["seed"] == 0
-    assert math.isinf(attempts[0]["v_prime"])
+    assert attempts[0]["v_prime"] is None  # unbounded
     kept = attempts[section["kept"]]
-    assert kept["v_prime"] == p.v_prime == min(a.get("v_prime", math.inf) for a in attempts)
+    finite = [a["v_prime"] for a in attempts if a.get("v_prime") is not None]
+    assert kept["v_prime"] == p.v_prime == min(finite)
     # the kept retry's seed reproduces its run (merges only where it was unbounded)
     rerun = plan(verts, seed=kept["seed"], unbounded_repair=False)
     if not kept["merges"]:
@@ -99,7 +100,7 @@ def test_an_unbounded_plan_says_why() -> None:
         u, w = row["reflex_vertices"]
         meet = stuck.env.star_region_shape(u).intersects(stuck.env.star_region_shape(w))
         assert row["star_regions_intersect"] == meet
-    assert "D_ij = 0" in why["reason"] and "merge move" in why["tried"]
+    assert "D_ij = 0" in why["reason"] and "considered for a merge" in why["tried"]
     finished = finish_document(doc, ring=verts)
     codes = [w["code"] for w in finished["warnings"]]
     assert "unbounded_v_prime" in codes
