@@ -32,12 +32,23 @@ from proute.geometry import Environment
 from proute.pipeline import UNBOUNDED_REPAIR, Plan, Stage, plan, repair
 from proute.repair import unbounded_key
 
-__all__ = ["DEFAULT_REFINE_TIME_LIMIT_S", "RRT_SHARE", "ProgressReport", "plan_document"]
+__all__ = [
+    "DEFAULT_REFINE_TIME_LIMIT_S",
+    "REPAIR_RESERVE",
+    "RRT_SHARE",
+    "ProgressReport",
+    "plan_document",
+]
 
 #: Share of the plan's ``time_limit_s`` that Algorithm 1 may use unless ``rrt`` gives its
 #: own ``time_limit_s`` (issue 15). Without a tree there is no route at all, so it gets the
 #: largest share; the pair tables always complete and the refiner takes what is left.
 RRT_SHARE = 0.5
+#: Share of the budget left after an unbounded simplified stage that the first refinement
+#: leaves for issue 15's moves (:func:`_repair_unbounded`; unused when the refined v' is
+#: finite). Measured on randsimple-100-1 (bench/unbounded.py, seed 1, 60 s): the refiner
+#: used all that was left and the moves never ran.
+REPAIR_RESERVE = 0.25
 #: The refiner's limit of a plan without a budget (``time_limit_s=None``): refine()'s own
 #: default, since "what is left" of no budget is unbounded.
 DEFAULT_REFINE_TIME_LIMIT_S = 60.0
@@ -256,11 +267,11 @@ def plan_document(
     )
     if refine:
 
-        def refined(unrefined: Plan) -> Plan:
+        def refined(unrefined: Plan, share: float = 1.0) -> Plan:
             # the refiner gets what is left of the plan's budget (its own limit, when
             # given, is an override capped by that); with nothing left it reports a
             # budget_exhausted stage holding the simplified route
-            limit = max(left(), 0.0)
+            limit = share * max(left(), 0.0)
             if refine_time_limit_s is not None:
                 limit = min(limit, refine_time_limit_s)
             if math.isinf(limit):
@@ -273,7 +284,10 @@ def plan_document(
                 progress=report.on_refine,
             )
 
-        unrefined, result = result, refined(result)
+        # an unbounded simplified route keeps REPAIR_RESERVE of the budget for the moves
+        # of issue 15 in case the refiner does not make it finite
+        unrefined = result
+        result = refined(result, 1.0 if result.speeds.bounded else 1.0 - REPAIR_RESERVE)
         if not result.speeds.bounded and left() > 0.0:
             result = _repair_unbounded(unrefined, result, refined, left)
         report.on_stage(result.stages[-1])
