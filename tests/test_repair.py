@@ -125,3 +125,14 @@ def test_refined_finite_plans_never_reach_the_moves(monkeypatch: pytest.MonkeyPa
     monkeypatch.setattr(optim_pipeline, "repair", fail)
     doc = optim_pipeline.plan_document(SCENES["rooms_corridor"], seed=1, refine_iterations=2)
     assert doc["speeds"]["bounded"] and "unbounded_repair" not in doc
+
+
+def test_the_document_pipeline_repairs_an_unbounded_refined_plan() -> None:
+    verts = _shared(RETRY_FIXES)
+    # one refiner iteration leaves seed 0's route unbounded; a retry's route is finite
+    doc = optim_pipeline.plan_document(verts, seed=0, refine_iterations=1)
+    assert doc["speeds"]["bounded"] and "unbounded" not in doc
+    section = doc[UNBOUNDED_REPAIR]
+    assert section["kept"] >= 1 and section["attempts"][0]["v_prime"] is None
+    assert [s["name"] for s in doc["stages"]][-1] == "refined"
+    assert doc["seed"] == 0  # the request's seed; the kept attempt's is in the section
