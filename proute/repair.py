@@ -54,6 +54,8 @@ MAX_MERGE_MOVES = 6
 MAX_PAIRS_LISTED = 20
 #: ``outcome`` of a merge move that lowered v' (or the number of unbounded pairs).
 MERGE_KEPT = "merged: v' lower, kept"
+#: ``outcome`` of a merge move the budget did not allow.
+BUDGET_OUT = "not tried: the time budget ran out"
 #: Tree vertices tried as the start of a straight branch into R(u) ∩ R(w).
 _BRANCH_STARTS = 12
 
@@ -205,7 +207,9 @@ def merge_unbounded_pairs(
 ) -> MergeResult:
     """Give both reflex vertices of an unbounded pair one representative (issue 15).
 
-    For each unbounded pair's reflex vertices u, w (in table order, each pair once): the
+    For each unbounded pair's reflex vertices u, w (in table order, each pair once; a
+    pair that failed is not tried again after a later move: measured on cgshop2025
+    simple-polygon_150, it failed again at twice the cost): the
     target is the intersection of the star regions of u, w and the reflex vertices
     already sharing a representative with them (else R(u) ∩ R(w)); a tree vertex is put
     in it (:func:`_branch_into`), the group's representatives move there, branches left
@@ -227,8 +231,8 @@ def merge_unbounded_pairs(
     route_env
         Where route edges must lie (P (-) r with a footprint); None: P.
     time_left, table_seconds
-        The budget left and the cost of one pair table: no move starts unless its tables
-        fit (two per target: the merged route and its simplification).
+        The budget left and the cost of one pair table: no placement is evaluated unless
+        two tables fit (the merged route and its simplification).
     max_moves
         At most this many pairs are tried.
 
@@ -255,12 +259,13 @@ def merge_unbounded_pairs(
         if not targets:
             move["outcome"] = "R(u) and R(w) are disjoint: no point can serve both"
             continue
-        if time_left() <= 2 * len(targets) * table_seconds:
-            move["outcome"] = "not tried: the time budget ran out"
-            break
-        step = _merge_step(env, route_env, route, speeds, (u, w), targets, intruder_speed)
+        step = _merge_step(
+            env, route_env, route, speeds, (u, w), targets, intruder_speed, time_left, table_seconds
+        )
         if isinstance(step, str):
             move["outcome"] = step
+            if step == BUDGET_OUT:
+                break
             continue
         route, speeds = step
         if unbounded_key(speeds) < unbounded_key(best_speeds):
@@ -271,6 +276,32 @@ def merge_unbounded_pairs(
     return MergeResult(best_route, best_speeds, tuple(moves))
 
 
+def _placements(
+    env: Environment,
+    route_env: Environment,
+    route: Route,
+    pair: tuple[int, int],
+    target: Any,
+) -> list[tuple[Route, int]]:
+    """Tree vertices in ``target`` for the merged representative, in the order tried.
+
+    The present representative point of u, then of w, when it lies in ``target`` (a
+    merge that moves one representative only); then the route's own point in it or a
+    straight branch into it (:func:`_branch_into`).
+    """
+    grown = target.buffer(10 * env.eps)
+    at = {r.reflex_vertex: r.vertex for r in route.representatives}
+    out = [
+        (route, at[k])
+        for k in pair
+        if k in at and grown.covers(shapely.Point(route.vertices[at[k]]))
+    ]
+    branch = _branch_into(env, route_env, route, grown)
+    if branch is not None and all(branch[1] != v or branch[0] is not route for _, v in out):
+        out.append(branch)
+    return out
+
+
 def _merge_step(
     env: Environment,
     route_env: Environment,
@@ -279,6 +310,8 @@ def _merge_step(
     pair: tuple[int, int],
     targets: list[tuple[frozenset[int], Any]],
     intruder_speed: float,
+    time_left: Callable[[], float],
+    table_seconds: float,
 ) -> tuple[Route, SpeedReport] | str:
     """One merge of ``pair`` into the first target that works; its route and table.
 
@@ -288,30 +321,29 @@ def _merge_step(
     """
     why = "no straight branch inside P joins the tree to R(u) ∩ R(w)"
     for group, target in targets:
-        branch = _branch_into(env, route_env, route, target.buffer(10 * env.eps))
-        if branch is None:
-            continue
-        grown, vertex = branch
-        # the branch to a representative that moved away may now serve nothing
-        assigned = assign_representatives(env, prune(_merged(grown, group, vertex)))
-        if assigned.needs_growth:
-            why = (
-                f"the branch sees reflex vertices {list(assigned.needs_growth)} "
-                "without meeting their R(v)"
-            )
-            continue
-        found = None
-        for candidate in (simplify(route_env, assigned.route), assigned.route):
-            table = compute_speeds(env, candidate, intruder_speed=intruder_speed)
-            if pair in _pending(candidate, table, set()):
+        for grown, vertex in _placements(env, route_env, route, pair, target):
+            if time_left() <= 2 * table_seconds:  # a placement costs up to two tables
+                return BUDGET_OUT
+            # the branch to a representative that moved away may now serve nothing
+            assigned = assign_representatives(env, prune(_merged(grown, group, vertex)))
+            if assigned.needs_growth:
+                why = (
+                    f"the branch sees reflex vertices {list(assigned.needs_growth)} "
+                    "without meeting their R(v)"
+                )
                 continue
-            if unbounded_key(table) <= unbounded_key(before) and (
-                found is None or unbounded_key(table) < unbounded_key(found[1])
-            ):
-                found = (candidate, table)
-        if found is not None:
-            return found
-        why = "merged, but the exact v' (or the unbounded pairs) did not go down: not kept"
+            found = None
+            for candidate in (simplify(route_env, assigned.route), assigned.route):
+                table = compute_speeds(env, candidate, intruder_speed=intruder_speed)
+                if pair in _pending(candidate, table, set()):
+                    continue
+                if unbounded_key(table) <= unbounded_key(before) and (
+                    found is None or unbounded_key(table) < unbounded_key(found[1])
+                ):
+                    found = (candidate, table)
+            if found is not None:
+                return found
+            why = "merged, but the exact v' (or the unbounded pairs) did not go down: not kept"
     return why
 
 
