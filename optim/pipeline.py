@@ -262,7 +262,7 @@ def plan_document(
         progress=report.on_stage,
         robot_radius=robot_radius,
         # with refinement, issue 15's moves wait for the refined v' (the refiner makes
-        # most unbounded simplified routes finite: 9 of 11 in bench/unbounded.py)
+        # half of the unbounded simplified routes finite: 10 of 20 in bench/unbounded.py)
         unbounded_repair=not refine,
     )
     if refine:
