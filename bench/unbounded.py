@@ -182,6 +182,12 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--time-limit", type=float, default=60.0)
     parser.add_argument("--only", nargs="*", default=None, help="folder/name substrings")
+    parser.add_argument(
+        "--unbounded-first",
+        type=Path,
+        metavar="BEFORE",
+        help="plan first the polygons whose final v' was unbounded in this earlier --out file",
+    )
     parser.add_argument("--out", type=Path)
     parser.add_argument("--compare", nargs=2, type=Path, metavar=("BEFORE", "AFTER"))
     args = parser.parse_args()
@@ -192,6 +198,10 @@ def main() -> int:
     polys = shared(args.min_n, args.max_n)
     if args.only:
         polys = [p for p in polys if any(s in p[0] for s in args.only)]
+    if args.unbounded_first:
+        before = json.loads(args.unbounded_first.read_text())
+        stuck = {r["name"] for r in before if "error" not in r and r["v_prime"] is None}
+        polys.sort(key=lambda p: p[0] not in stuck)  # stable: by size within each group
     if not polys:
         print("no shared polygons found at", POLYGONS)
         return 0
