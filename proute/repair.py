@@ -234,7 +234,8 @@ def merge_unbounded_pairs(
         The budget left and the cost of one pair table: no placement is evaluated unless
         two tables fit (the merged route and its simplification).
     max_moves
-        At most this many pairs are tried.
+        At most this many pairs are tried with a merge (pairs whose star regions are
+        disjoint are only recorded; randvon-300-1 had 5 of them among its first 6).
 
     Returns
     -------
@@ -247,7 +248,8 @@ def merge_unbounded_pairs(
     if speeds.unserved:
         return MergeResult(route, speeds, ())
     best_route, best_speeds = route, speeds
-    while len(moves) < max_moves and not speeds.bounded:
+    evaluated = 0  # moves that computed tables (a disjoint pair costs none)
+    while evaluated < max_moves and not speeds.bounded:
         pending = _pending(route, speeds, tried)
         if not pending:
             break
@@ -259,6 +261,7 @@ def merge_unbounded_pairs(
         if not targets:
             move["outcome"] = "R(u) and R(w) are disjoint: no point can serve both"
             continue
+        evaluated += 1
         step = _merge_step(
             env, route_env, route, speeds, (u, w), targets, intruder_speed, time_left, table_seconds
         )
@@ -392,7 +395,14 @@ def unbounded_explanation(
             "representatives the shadows of u and of w touch, so the intruder can threaten "
             f"both ends at once; for {disjoint} of them R(u) and R(w) are disjoint, so no "
             "single representative can serve both (the paper's bound needs distinct "
-            f"points there); tried: {tried}"
+            "points there)"
+            + (
+                f"; for {len(rows) - disjoint} R(u) and R(w) meet, but no merge into "
+                "R(u) ∩ R(w) lowered v' within the budget"
+                if disjoint < len(rows)
+                else ""
+            )
+            + f"; tried: {tried}"
         )
     return {
         "pairs": rows[:MAX_PAIRS_LISTED],
