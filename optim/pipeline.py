@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import replace
 from typing import Any, ClassVar
 
 from optim.refine import refine as refine_route
@@ -29,11 +30,13 @@ from proute.document import coverage_plan_to_dict, finish_document, finite, rout
 from proute.errors import InvalidOption, OutsidePolygon, PlannerExhausted, ProuteError
 from proute.geometry import Environment
 from proute.geometry.holes import HoledEnvironment
-from proute.pipeline import Stage, plan
+from proute.pipeline import UNBOUNDED_REPAIR, Plan, Stage, plan, repair
+from proute.repair import unbounded_key
 
 __all__ = [
     "COVERAGE_SHARE",
     "DEFAULT_REFINE_TIME_LIMIT_S",
+    "REPAIR_RESERVE",
     "RRT_SHARE",
     "ProgressReport",
     "has_holes",
@@ -44,6 +47,11 @@ __all__ = [
 #: own ``time_limit_s`` (issue 15). Without a tree there is no route at all, so it gets the
 #: largest share; the pair tables always complete and the refiner takes what is left.
 RRT_SHARE = 0.5
+#: Share of the budget left after an unbounded simplified stage that the first refinement
+#: leaves for issue 15's moves (:func:`_repair_unbounded`; unused when the refined v' is
+#: finite). Measured on randsimple-100-1 (bench/unbounded.py, seed 1, 60 s): the refiner
+#: used all that was left and the moves never ran.
+REPAIR_RESERVE = 0.25
 #: The refiner's limit of a plan without a budget (``time_limit_s=None``): refine()'s own
 #: default, since "what is left" of no budget is unbounded.
 DEFAULT_REFINE_TIME_LIMIT_S = 60.0
@@ -279,6 +287,31 @@ def _plan_holes(
     return finish_document(doc, ring=doc["polygon"], include=include)
 
 
+def _repair_unbounded(
+    unrefined: Plan, result: Plan, refined: Callable[[Plan], Plan], left: Callable[[], float]
+) -> Plan:
+    """Issue 15's moves when the refined v' is unbounded; the better refined plan.
+
+    :func:`proute.pipeline.repair` (merges, then more runs of Algorithm 1) on the
+    unrefined plan within what is left of the budget; when it found a better simplified
+    route, that route is refined too, and the refined plan with the lower v' (then fewer
+    unbounded pairs; the first on a tie) is kept. Either way the kept plan's document
+    lists what was tried (``unbounded_repair``; with ``repaired_refined_v_prime`` when
+    the repaired route was refined and not kept).
+    """
+    repaired = repair(unrefined, time_limit_s=None if math.isinf(left()) else left())
+    section = repaired.extras.get(UNBOUNDED_REPAIR)
+    if section is None:
+        return result
+    if unbounded_key(repaired.speeds) < unbounded_key(unrefined.speeds):
+        candidate = refined(repaired)
+        if unbounded_key(candidate.speeds) < unbounded_key(result.speeds):
+            return candidate
+        # refined, the repaired route was not better: the first plan is kept
+        section = {**section, "repaired_refined_v_prime": candidate.v_prime}
+    return replace(result, extras={**result.extras, UNBOUNDED_REPAIR: section})
+
+
 def plan_document(
     polygon: Any,
     *,
@@ -384,23 +417,35 @@ def plan_document(
         time_limit_s=None if time_limit_s is None else max(left(), 1e-3),
         progress=report.on_stage,
         robot_radius=robot_radius,
+        # with refinement, issue 15's moves wait for the refined v' (the refiner makes
+        # half of the unbounded simplified routes finite: 10 of 20 in bench/unbounded.py)
+        unbounded_repair=not refine,
     )
     if refine:
-        # the refiner gets what is left of the plan's budget (its own limit, when given, is
-        # an override capped by that); with nothing left it reports a budget_exhausted
-        # stage holding the simplified route
-        limit = max(left(), 0.0)
-        if refine_time_limit_s is not None:
-            limit = min(limit, refine_time_limit_s)
-        if math.isinf(limit):
-            limit = DEFAULT_REFINE_TIME_LIMIT_S
-        result = refine_route(
-            result,
-            slide_representatives=slide_representatives,
-            max_iterations=refine_iterations,
-            time_limit_s=limit,
-            progress=report.on_refine,
-        )
+
+        def refined(unrefined: Plan, share: float = 1.0) -> Plan:
+            # the refiner gets what is left of the plan's budget (its own limit, when
+            # given, is an override capped by that); with nothing left it reports a
+            # budget_exhausted stage holding the simplified route
+            limit = share * max(left(), 0.0)
+            if refine_time_limit_s is not None:
+                limit = min(limit, refine_time_limit_s)
+            if math.isinf(limit):
+                limit = DEFAULT_REFINE_TIME_LIMIT_S
+            return refine_route(
+                unrefined,
+                slide_representatives=slide_representatives,
+                max_iterations=refine_iterations,
+                time_limit_s=limit,
+                progress=report.on_refine,
+            )
+
+        # an unbounded simplified route keeps REPAIR_RESERVE of the budget for the moves
+        # of issue 15 in case the refiner does not make it finite
+        unrefined = result
+        result = refined(result, 1.0 if result.speeds.bounded else 1.0 - REPAIR_RESERVE)
+        if not result.speeds.bounded and left() > 0.0:
+            result = _repair_unbounded(unrefined, result, refined, left)
         report.on_stage(result.stages[-1])
     if game:
         # issue 8: the pursuit game's minimum speed of the final route, as speeds.game
