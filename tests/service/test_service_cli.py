@@ -64,7 +64,8 @@ def test_plan_svg(tmp_path: Path) -> None:
         ("{not json", 2, "invalid input"),
         (json.dumps([[0, 0], [1, 1]]), 2, "too_few_vertices"),
         (json.dumps([[0, 0], [10, 10], [10, 0], [0, 10]]), 2, "self_intersection"),
-        (json.dumps({"vertices": SQUARE, "holes": [[[4, 4], [6, 4], [6, 6]]]}), 2, "holes"),
+        # issue 19: holes are planned; a hole outside the outer ring is refused by name
+        (json.dumps({"vertices": SQUARE, "holes": [[[14, 4], [16, 4], [16, 6]]]}), 2, "hole"),
         (json.dumps({"what": 1}), 2, "vertices"),
     ],
     ids=["not_json", "two_points", "bowtie", "holes", "unknown_object"],
@@ -91,7 +92,9 @@ def test_plan_budget_exhausted_exit_3(tmp_path: Path) -> None:
         "RRTRequestOptions.model_fields['goal_bias'].default = 0.0;"
         "RRTRequestOptions.model_fields['step'].default = 0.001;"
         "RRTRequestOptions.model_rebuild(force=True);"
-        f"sys.exit(cli.main(['plan', {str(path)!r}, '--seed', '1']))"
+        # past the iteration cap the RRT joins open cuts by shortest paths while time is
+        # left (proute.cut_paths): a budget of a millisecond leaves none
+        f"sys.exit(cli.main(['plan', {str(path)!r}, '--seed', '1', '--time-limit', '0.001']))"
     )
     done = subprocess.run(
         [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120
