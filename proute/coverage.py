@@ -34,14 +34,15 @@ Algorithm (:func:`coverage_route`)
    recomputed and its uncovered area reported (:attr:`CoverageRoute.uncovered_area`).
 
 Decision: the route is a graph with cycles (the loops), not a tree. The pursuit game
-handles it by two spanning trees of its sample graph (:func:`proute.game.grid.
-_spanning_trees`): every certified move is a path of one of them, hence a real path of
-the route. What it does not achieve (bench/holes.py): on the shared open-plan floors and
-AGPLIB polygons with holes the certified game still finds no finite speed; the analysis
-of openplan-33-2 (a fixed point at unbounded guard speed loses every cell) shows an
-intruder between two loops threatening both, where the guard would have to stand between
-them: the joins help (a spanning tree of the loops left that space without a route) but
-do not suffice.
+handles it by up to four spanning trees of its sample graph
+(:func:`proute.game.grid._spanning_trees`): every certified move is a path of one of them,
+hence a real path of the route. With one or two trees (cycles sharing edges defeat the
+antipodal cuts) the certified fixed point of openplan-33-2 lost every cell even at an
+unbounded guard speed; with the shortest-path trees from the extreme samples it holds
+them all. What it does not achieve yet (bench/holes.py): a finite certified speed within
+the plan's budget on most shared polygons with holes: the game's grid and search on
+these routes (hundreds of route vertices round 10-20 small holes) take longer than the
+budget.
 
 Every loop is bounded: ``max_guards`` guards, the candidate list, ``max_rounds`` rounds of
 fallback candidates, and a deadline (``time_limit_s``).
