@@ -193,13 +193,17 @@ function showPlan(doc) {
   app.frame = makeFrame(lo, hi);
   clearPlanLayers();
   drawGrid();
-  drawPolygon(ring);
+  const holes = (doc.holes || []).map((h, k) => asRing(h, `the plan's hole ${k + 1}`));
+  drawPolygon(ring, holes);
   const route = doc.route;
   const vertices = route.vertices;
 
+  // reflex_vertices index the outer ring, then the holes (issue 19)
+  const corners = ring.concat(...holes);
   const reflex = $("layer-reflex");
   for (const k of doc.reflex_vertices || []) {
-    const [x, y] = px(ring[k] || doc.polygon[k]);
+    if (!corners[k]) continue;
+    const [x, y] = px(corners[k]);
     svgEl("path", { class: "reflex-vertex", "data-vertex": k, d: `M${x},${y - 5} L${x + 5},${y} L${x},${y + 5} L${x - 5},${y} Z` }, reflex);
   }
 
@@ -363,6 +367,11 @@ function fillPanel(doc) {
 // The server maps world to pixels by x' = a + s x, y' = b - s y; the polygon element of its
 // picture gives a, b and s, so the regions come back to world coordinates exactly.
 async function loadDerivedLayers(doc) {
+  if ((doc.holes || []).length) {
+    // star regions and R' are the paper's, for simple polygons (issue 19)
+    $("layer-note").textContent = "a plan with holes: no star regions (its speed is the pursuit game's)";
+    return;
+  }
   const note = $("layer-note");
   note.textContent = "loading star regions and R′ regions from the server's SVG…";
   let text;

@@ -82,9 +82,11 @@ function setPolygon(ring, payload, source) {
   setCounts();
 }
 
-export function drawPolygon(ring) {
+export function drawPolygon(ring, holes = []) {
   const g = clear("layer-polygon");
   svgEl("polygon", { id: "polygon-outline", class: "polygon", points: pointsAttr(ring) }, g);
+  // issue 19: holes (pillars, furniture) drawn over P in the page's background colour
+  holes.forEach((hole, k) => svgEl("polygon", { class: "hole", "data-hole": k, points: pointsAttr(hole) }, g));
 }
 
 export async function loadExamples() {
