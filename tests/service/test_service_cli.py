@@ -93,8 +93,10 @@ def test_plan_budget_exhausted_exit_3(tmp_path: Path) -> None:
         "RRTRequestOptions.model_fields['step'].default = 0.001;"
         "RRTRequestOptions.model_rebuild(force=True);"
         # past the iteration cap the RRT joins open cuts by shortest paths while time is
-        # left (proute.cut_paths): a budget of a millisecond leaves none
-        f"sys.exit(cli.main(['plan', {str(path)!r}, '--seed', '1', '--time-limit', '0.001']))"
+        # left (proute.cut_paths, issue 15): switched off here, so the cap binds (a tiny
+        # time budget instead made the outcome depend on the machine's speed)
+        "import proute.rrt as rrt; rrt.connect_open_cuts = lambda *a, **k: 0;"
+        f"sys.exit(cli.main(['plan', {str(path)!r}, '--seed', '1']))"
     )
     done = subprocess.run(
         [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120
