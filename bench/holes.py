@@ -21,8 +21,9 @@ Table 2: the simulator's intruders (``--intruders``, ``--steps`` steps, seed 1) 
 certified game policy at factor x v_conservative for every factor of ``--factors``: the
 LOS fraction, the first loss, and the checks that must stay 0 (guard off route, over its
 speed cap, intruder violations). At 1.1 the claim is LOS in 100 % of runs; at 0.5 it
-shows where LOS is lost (or that the policy has no safe start: NoFeasibleStart, which
-/track answers with 409).
+shows where LOS is lost, or that the policy has no safe start (NoFeasibleStart, which
+/track answers with 409): then the estimate's policy (not a bound) runs at that speed to
+show where LOS is lost.
 """
 
 from __future__ import annotations
@@ -155,6 +156,7 @@ def table_simulation(args: argparse.Namespace, plans: list[tuple[str, dict[str, 
         f"{'LOS':>6s} {'first':>6s} {'max_v':>7s} off cap intr safe"
     )
     kept: dict[float, list[float]] = {}
+    estimated: dict[float, list[float]] = {}
     for name, doc in plans:
         v = (doc["speeds"]["game"] or {}).get("v_conservative")
         if v is None:
@@ -179,9 +181,31 @@ def table_simulation(args: argparse.Namespace, plans: list[tuple[str, dict[str, 
                         seed=1,
                         game_grid=grid,
                     )
-                except NoFeasibleStart as exc:
+                except NoFeasibleStart:
                     kept.setdefault(factor, []).append(math.nan)
-                    print(f"{name[:40]:40s} {factor:6.2f} {strategy}: no safe start ({exc})"[:160])
+                    # the certified policy refuses to start (as /track answers 409): run
+                    # the estimate's policy at the same speed to show where LOS is lost
+                    try:
+                        e = simulate(
+                            ctx,
+                            strategy,
+                            guard="game_estimate",
+                            guard_speed=speed,
+                            dt=dt,
+                            steps=args.steps,
+                            seed=1,
+                            game_grid=grid,
+                        )
+                    except NoFeasibleStart as exc:
+                        print(f"{name[:40]:40s} {factor:6.2f} {strategy}: no start ({exc})"[:160])
+                        continue
+                    estimated.setdefault(factor, []).append(e.los_fraction)
+                    first = "-" if e.first_loss is None else str(e.first_loss["step"])
+                    print(
+                        f"{name[:40]:40s} {factor:6.2f} {dt:6.4f} {speed:7.3f} {strategy:>17s} "
+                        f"no safe start; estimate's policy: LOS {e.los_fraction:.3f}, first "
+                        f"loss {first}"
+                    )
                     continue
                 kept.setdefault(factor, []).append(s.los_fraction)
                 first = "-" if s.first_loss is None else str(s.first_loss["step"])
@@ -199,6 +223,11 @@ def table_simulation(args: argparse.Namespace, plans: list[tuple[str, dict[str, 
             f"at {factor:g} x v_conservative: LOS kept in {sum(f == 1.0 for f in ran)}/"
             f"{len(ran)} runs that started, lowest LOS {lowest}, no safe start in "
             f"{len(los) - len(ran)}"
+        )
+    for factor, los in sorted(estimated.items(), reverse=True):
+        print(
+            f"at {factor:g} x v_conservative, no safe start: the estimate's policy kept LOS in "
+            f"{sum(f == 1.0 for f in los)}/{len(los)} runs, lowest LOS {min(los):.3f}"
         )
 
 
