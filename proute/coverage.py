@@ -64,6 +64,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 
 from proute.errors import InvalidOption, PlannerExhausted
+from proute.geometry.predicates import inward_directions
 from proute.route import Route
 
 __all__ = ["CoverageOptions", "CoverageRoute", "coverage_route", "uncovered_area"]
@@ -175,22 +176,12 @@ def _triangle_centroids(shape: shapely.Polygon) -> FloatArray:
 
 
 def _bisector_points(env: Any, vertices: IntArray, offset: float) -> FloatArray:
-    """``v + offset * u`` for reflex vertices v, u the unit interior bisector at v."""
+    """``v + offset * u`` for reflex vertices v, u the unit interior bisector at v
+    (:func:`proute.geometry.predicates.inward_directions`)."""
     if len(vertices) == 0 or offset <= 0:
         return np.zeros((0, 2))
-    v = env.vertices[vertices]
-    a = env.vertices[env.prev_vertex[vertices]] - v
-    b = env.vertices[env.next_vertex[vertices]] - v
-    a /= np.hypot(a[:, 0], a[:, 1])[:, None]
-    b /= np.hypot(b[:, 0], b[:, 1])[:, None]
-    # interior angle > pi at a reflex vertex: the interior bisector is -(a + b)
-    u = -(a + b)
-    norm = np.hypot(u[:, 0], u[:, 1])
-    flat = norm < 1e-12
-    # a straight angle: the interior normal of the outgoing edge (P on its left)
-    u[flat] = np.stack([-b[flat, 1], b[flat, 0]], axis=1)
-    norm[flat] = 1.0
-    return np.asarray(v + offset * u / norm[:, None], dtype=float)
+    u = inward_directions(env.vertices, env.prev_vertex, env.next_vertex, vertices)
+    return np.asarray(env.vertices[vertices] + offset * u, dtype=float)
 
 
 def _random_points(env: Any, count: int, rng: np.random.Generator) -> FloatArray:

@@ -26,6 +26,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from proute.geometry import Environment
+from proute.geometry.predicates import inward_directions
 
 __all__ = ["connect_open_cuts", "cuts_through", "shortest_path_points"]
 
@@ -130,12 +131,7 @@ def shortest_path_points(
 
 def _inward(env: Environment, vertex: int) -> FloatArray:
     """Unit vector into P at polygon vertex ``vertex`` (the sum of its edges' left normals)."""
-    p = env.vertices[vertex]
-    a = p - env.vertices[vertex - 1]
-    b = env.vertices[(vertex + 1) % env.n] - p
-    normal = np.array([-a[1], a[0]]) / np.hypot(*a) + np.array([-b[1], b[0]]) / np.hypot(*b)
-    norm = float(np.hypot(*normal))
-    return normal / norm if norm > 0.0 else np.zeros(2)
+    return inward_directions(env.vertices, env.prev_vertex, env.next_vertex, [vertex])[0]
 
 
 def _pushed_path(

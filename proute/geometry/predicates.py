@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from functools import cache
+from typing import Any
 
 import numpy as np
 from llvmlite import ir
@@ -32,6 +33,7 @@ from proute.jit import njit
 __all__ = [
     "RayShooter",
     "cross2",
+    "inward_directions",
     "point_segment_distance",
     "points_in_polygon",
     "ray_exit",
@@ -41,6 +43,28 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+
+
+def inward_directions(
+    vertices: FloatArray, prev_vertex: NDArray[np.int64], next_vertex: NDArray[np.int64], ks: Any
+) -> FloatArray:
+    """Unit vectors into P at polygon vertices ``ks``: the sum of their two edges' left
+    normals, normalised (P lies left of every edge, on any ring); zero at a spike.
+
+    At a reflex vertex this is the interior bisector; at a straight angle the edge's
+    normal. Used to move path bends and candidate points just off the boundary
+    (:mod:`proute.cut_paths`, :mod:`proute.coverage`).
+    """
+    k = np.asarray(ks, dtype=np.int64).reshape(-1)
+    p = vertices[k]
+    a = p - vertices[prev_vertex[k]]
+    b = vertices[next_vertex[k]] - p
+    normal = np.stack([-a[:, 1], a[:, 0]], axis=1) / np.hypot(a[:, 0], a[:, 1])[:, None] + (
+        np.stack([-b[:, 1], b[:, 0]], axis=1) / np.hypot(b[:, 0], b[:, 1])[:, None]
+    )
+    norm = np.hypot(normal[:, 0], normal[:, 1])
+    safe = np.where(norm > 0.0, norm, 1.0)
+    return np.where((norm > 0.0)[:, None], normal / safe[:, None], 0.0)
 
 
 def cross2(a: FloatArray, b: FloatArray) -> FloatArray:
